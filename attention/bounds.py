@@ -39,8 +39,9 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -127,7 +128,7 @@ def scene_phases(scenario: Any, duration: float | None = None) -> list[Phase]:
             c.close(remove_points=False)
 
 
-_CACHE: "OrderedDict[tuple, dict[str, Any]]" = OrderedDict()
+_CACHE: OrderedDict[tuple, dict[str, Any]] = OrderedDict()
 
 
 def phase_bound(config: Any, xyz: np.ndarray, dwell: float) -> dict[str, Any]:

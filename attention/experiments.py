@@ -24,8 +24,9 @@ threads may copy a held lock); the pool is shut down, and its processes joined, 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 

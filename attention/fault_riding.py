@@ -27,7 +27,8 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from neck_driver.control_table import MODEL_BY_NAME
 from neck_driver.errors import CorruptPacket, HardwareAlert, NeckError, ServoTimeout

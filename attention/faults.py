@@ -71,8 +71,16 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
-from neck_driver.errors import (HARDWARE_ERROR_BITS, CorruptPacket, HardwareAlert, NeckError,
-                                PortError, ServoError, ServoTimeout, decode_hardware_error)
+from neck_driver.errors import (
+    HARDWARE_ERROR_BITS,
+    CorruptPacket,
+    HardwareAlert,
+    NeckError,
+    PortError,
+    ServoError,
+    ServoTimeout,
+    decode_hardware_error,
+)
 
 __all__ = ["FaultPolicy", "FaultMonitor", "FaultStop", "ServoLost", "AdapterLost", "AlertStop",
            "AlertRecord", "classify"]

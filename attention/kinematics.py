@@ -49,8 +49,9 @@ proportional to those tangents. For 58 x 45 deg and fovea 0.5 the half-widths ar
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -135,7 +136,7 @@ class HeadModel:
             object.__setattr__(self, name, (lo, hi))
 
     @classmethod
-    def from_config(cls, config: Any) -> "HeadModel":
+    def from_config(cls, config: Any) -> HeadModel:
         """From a ``neck_driver.config.HeadConfig`` (geometry, camera, joint limits)."""
         g, cam = config.geometry, config.camera
         return cls(

@@ -30,8 +30,9 @@ Resolution: state is sampled at discrete times; a sample's state holds until the
 from __future__ import annotations
 
 import statistics
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 

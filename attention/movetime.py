@@ -46,7 +46,7 @@ class MoveTimeModel:
     tilt_excess: float = 0.0
 
     @classmethod
-    def from_config(cls, config: Any) -> "MoveTimeModel":
+    def from_config(cls, config: Any) -> MoveTimeModel:
         p, t = config.pan, config.tilt
         return cls(p.max_velocity, p.max_acceleration, t.max_velocity, t.max_acceleration,
                    float(getattr(p, "timing_excess_s", 0.0)), float(getattr(t, "timing_excess_s", 0.0)))

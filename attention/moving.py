@@ -18,7 +18,8 @@ the server owns.
 from __future__ import annotations
 
 import logging
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from neck_driver.errors import LimitError
 

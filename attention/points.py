@@ -16,8 +16,9 @@ It does not own where points come from (clients) or what is done with them (serv
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Iterable, Protocol, Sequence, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 __all__ = ["AttentionPoint", "PointSink", "point_id", "selector_matches", "parse_selector",
            "make_points"]

@@ -16,7 +16,8 @@ decide when to block (:mod:`attention.fault_riding`), or credit points
 from __future__ import annotations
 
 import logging
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 

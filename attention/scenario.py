@@ -40,10 +40,12 @@ from __future__ import annotations
 
 import math
 import numbers
-import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
+
+import tomllib
 
 from neck_driver.errors import ConfigError
 

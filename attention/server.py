@@ -51,7 +51,8 @@ from __future__ import annotations
 import math
 import threading
 from collections import deque
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -59,10 +60,10 @@ from .fault_riding import FaultRiding, StateCheck
 from .faults import FaultMonitor, FaultPolicy, FaultStop
 from .kinematics import HeadModel
 from .listeners import ServerListener, emit
-from .moving import Moving
 from .movetime import MoveTimeModel
+from .moving import Moving
 from .points import AttentionPoint, parse_selector
-from .policies import Context, Decision, HeadState, Policy, PointView, make_policy
+from .policies import Context, Decision, HeadState, PointView, Policy, make_policy
 from .positions import PointPositions
 from .reach import BLOCKED, Reach  # noqa: F401 - BLOCKED: re-exported from its old home
 from .store import PointStore
@@ -81,13 +82,13 @@ class AttentionServer(Moving, FaultRiding):
                  watchdog_s: float = 0.5, watchdog_factor: float = 0.5, idle_s: float = 0.1,
                  rest: Any = "config", seed: int = 0,
                  listeners: Sequence[ServerListener] = (), faults: FaultPolicy | None = None):
-        config = config if config is not None else getattr(neck, "config")
+        config = config if config is not None else neck.config
         if not (dwell >= 0 and tick > 0 and idle_s > 0):
             raise ValueError("dwell must be >= 0, tick and idle_s > 0")
         self.graph = graph
         self.neck = neck
         self.config = config
-        self.clock = clock if clock is not None else getattr(neck, "clock")
+        self.clock = clock if clock is not None else neck.clock
         self.robot = robot
         self.head = HeadModel.from_config(config)
         self.move_time = MoveTimeModel.from_config(config)
@@ -360,7 +361,7 @@ class AttentionServer(Moving, FaultRiding):
     def close(self) -> None:
         self._positions.close()
 
-    def __enter__(self) -> "AttentionServer":
+    def __enter__(self) -> AttentionServer:
         return self
 
     def __exit__(self, *exc: object) -> None:

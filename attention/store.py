@@ -13,7 +13,7 @@ which points are reachable or when they are credited (the server) nor their geom
 
 from __future__ import annotations
 
-from typing import Iterable, Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 

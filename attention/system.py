@@ -32,8 +32,9 @@ import logging
 import math
 import threading
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any
 
 from neck_driver.errors import NeckError
 
@@ -209,7 +210,7 @@ class AttentionSystem:
 
     # -- lifecycle ------------------------------------------------------------------
 
-    def start(self, duration: float | None = None) -> "AttentionSystem":
+    def start(self, duration: float | None = None) -> AttentionSystem:
         """Start the loop in its thread; return after its first state read.
 
         ``duration`` (seconds of the clock) ends the run by itself; ``None`` runs until
@@ -275,7 +276,7 @@ class AttentionSystem:
         """What ended the last run, if it was not a clean stop (a FaultStop, or a bug)."""
         return self._run.error if self._run is not None else None
 
-    def __enter__(self) -> "AttentionSystem":
+    def __enter__(self) -> AttentionSystem:
         if not self.running:
             self.start()
         return self

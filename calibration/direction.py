@@ -109,7 +109,8 @@ def calibrate_direction(bus: DynamixelBus, cfg: HeadConfig, ia: Interaction, clo
             io.torque_on()
             io.move(goal, v, a)
             io.wait_until_at(goal, timeout, poll_s=poll_s,
-                             on_poll=lambda t: ia.readout({name: math.degrees(j.units.to_rad(t))}))
+                             on_poll=lambda t, name=name, j=j: ia.readout(
+                                 {name: math.degrees(j.units.to_rad(t))}))
             first, second, yes_word, no_word = QUESTIONS[name]
             as_configured = ia.confirm(first)
             reversed_ = not as_configured and ia.confirm(second)

@@ -36,8 +36,13 @@ from neck_driver.bus import DynamixelBus
 from neck_driver.clock import Clock
 from neck_driver.config import JOINTS, HeadConfig, JointConfig
 from neck_driver.control_table import MODE_POSITION, Reg
-from neck_driver.units import (CENTER_TICK, MAX_TICK, RAD_PER_TICK, acceleration_cap_units,
-                               velocity_cap_units)
+from neck_driver.units import (
+    CENTER_TICK,
+    MAX_TICK,
+    RAD_PER_TICK,
+    acceleration_cap_units,
+    velocity_cap_units,
+)
 
 from .direction import check_drive_mode
 from .errors import Aborted, CalibrationError

@@ -34,11 +34,12 @@ to ``FILE.bak`` (itself via a temporary and a rename), and the new one renamed o
 from __future__ import annotations
 
 import os
-import tomllib
-from datetime import datetime, timezone
 from dataclasses import replace
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
+
+import tomllib
 
 from neck_driver.config import JOINTS, HeadConfig, dumps_config
 from neck_driver.errors import ConfigError

@@ -70,8 +70,9 @@ def with_servos(cfg: HeadConfig, servos: dict[str, FoundServo], baud: int) -> He
 
 def calibrate_all(bus: DynamixelBus, ia: Interaction, clock: Clock, *, template: HeadConfig,
                   margin_deg: float = DEFAULT_MARGIN_DEG, baud: int | None = None,
-                  settings: ProbeSettings = ProbeSettings()) -> Calibrated:
+                  settings: ProbeSettings | None = None) -> Calibrated:
     """Every step in order without questions (``ia`` still gets progress and readouts)."""
+    settings = settings if settings is not None else ProbeSettings()
     baud = baud or template.bus.baud
     found = find_servos(bus, ia)
     check_models(found)

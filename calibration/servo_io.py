@@ -25,15 +25,23 @@ Safety rules kept here, so that no procedure can forget them:
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from typing import Callable, Iterable, Iterator, Mapping, Sequence
 
 from neck_driver.bus import DynamixelBus, ServoInfo
 from neck_driver.clock import Clock
 from neck_driver.config import JOINTS, HeadConfig
 from neck_driver.control_table import MODELS, MS_PROFILE_ONGOING, Reg
-from neck_driver.errors import (CorruptPacket, HardwareAlert, ModelMismatch, NeckError,
-                                PortError, ServoError, ServoTimeout, decode_hardware_error)
+from neck_driver.errors import (
+    CorruptPacket,
+    HardwareAlert,
+    ModelMismatch,
+    NeckError,
+    PortError,
+    ServoError,
+    ServoTimeout,
+    decode_hardware_error,
+)
 
 from .errors import CalibrationError
 

@@ -24,9 +24,9 @@ changed only after its own confirmation; its EEPROM is written with torque off.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from itertools import permutations
-from typing import Iterable, Sequence
 
 from neck_driver import protocol as p
 from neck_driver.bus import SDK_BAUDS, DynamixelBus

@@ -28,8 +28,9 @@ Not owned here: storage, locking, caching, delivery (see :mod:`kg.graph`).
 from __future__ import annotations
 
 import abc
+from collections.abc import Callable, Mapping
 from contextlib import AbstractContextManager
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -58,7 +59,7 @@ class GraphBase(abc.ABC):
         return self._apply(mutation)
 
     @abc.abstractmethod
-    def transaction(self) -> AbstractContextManager["GraphBase"]:
+    def transaction(self) -> AbstractContextManager[GraphBase]:
         """``with graph.transaction():`` groups mutations: other threads see all or
         none of them, subscribers get their events after the block, and an exception
         leaving the block undoes them all."""
@@ -191,7 +192,7 @@ class GraphBase(abc.ABC):
         return graph_to_dict(self)
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "GraphBase":
+    def from_dict(cls, data: Mapping[str, Any]) -> GraphBase:
         """A new graph of this class built from :meth:`to_dict` data, validated."""
         from .files import graph_from_dict
 

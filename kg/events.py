@@ -32,8 +32,9 @@ import logging
 import re
 import threading
 from collections import deque
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable
+from typing import Any
 
 from . import mutations
 from .errors import InvalidValue
@@ -188,7 +189,7 @@ class Subscription:
     __slots__ = ("callback", "filter", "active", "errors", "_cancel")
 
     def __init__(self, callback: Callable[[Event], Any], event_filter: EventFilter,
-                 cancel: Callable[["Subscription"], None]):
+                 cancel: Callable[[Subscription], None]):
         self.callback = callback
         self.filter = event_filter
         self.active = True
@@ -202,7 +203,7 @@ class Subscription:
 
     __call__ = unsubscribe
 
-    def __enter__(self) -> "Subscription":
+    def __enter__(self) -> Subscription:
         return self
 
     def __exit__(self, *exc: object) -> None:

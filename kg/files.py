@@ -37,8 +37,9 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Collection, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Collection, Mapping, Sequence
+from typing import Any
 
 try:
     import tomllib
@@ -146,7 +147,7 @@ def graph_from_entries(nodes: Any, edges: Any, graph: GraphBase | None = None, w
             try:
                 graph.apply(mutation)
             except GraphError as exc:
-                raise at(exc, pos)
+                raise at(exc, pos) from exc
     return graph
 
 

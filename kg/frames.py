@@ -25,7 +25,7 @@ structure; nothing here is thread-safe on its own).
 from __future__ import annotations
 
 import math
-from typing import Iterator, Sequence
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 

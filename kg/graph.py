@@ -29,8 +29,9 @@ from __future__ import annotations
 
 import itertools
 import threading
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
-from typing import Any, Callable, Iterator, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -118,7 +119,7 @@ class Graph(GraphBase):
         return [event for event, _ in pending]
 
     @contextmanager
-    def transaction(self) -> Iterator["Graph"]:
+    def transaction(self) -> Iterator[Graph]:
         self._lock.acquire()
         outer = self._tx is None
         if outer:

@@ -103,7 +103,7 @@ class Pose:
         set_(self, "_inverse", inverse)
 
     @classmethod
-    def from_matrix(cls, matrix: Any, *, form: str = "rpy") -> "Pose":
+    def from_matrix(cls, matrix: Any, *, form: str = "rpy") -> Pose:
         """The pose of a 4x4 rigid transform, as ``rpy`` (default) or ``quat``."""
         m = np.asarray(matrix, dtype=float)
         if m.shape != (4, 4):

@@ -14,7 +14,7 @@ import math
 import select
 import sys
 import time
-from typing import Mapping
+from collections.abc import Mapping
 
 
 class TerminalInteraction:

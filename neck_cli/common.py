@@ -8,7 +8,7 @@ behaviour stays in its module.
 
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 from urllib.parse import urlsplit
 
 

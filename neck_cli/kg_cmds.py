@@ -130,12 +130,12 @@ def _seed(name: str):
             entries = kg.load_graph(path).to_dict()
         except kg.GraphError as exc:
             raise _Usage(f"bad graph file (read as a kg graph file: it has no scenario keys): "
-                         f"{exc}; {_KINDS}")
+                         f"{exc}; {_KINDS}") from exc
         return lambda graph: kg.graph_from_dict(entries, graph)
     try:
         scenario = load_scenario(path)
     except ScenarioError as exc:
-        raise _Usage(f"bad scenario: {exc}; {_KINDS}")
+        raise _Usage(f"bad scenario: {exc}; {_KINDS}") from exc
     return scenario.build_graph
 
 
@@ -157,7 +157,7 @@ def _open(args, **kwargs):
     try:
         return ReplicatedGraph(args.name, zenoh_config=args.zenoh_config, **kwargs)
     except GraphError as exc:
-        raise _Usage(kg_option_error(exc, _FLAGS, "--name"))
+        raise _Usage(kg_option_error(exc, _FLAGS, "--name")) from exc
 
 
 def run_serve(args) -> int:

@@ -26,10 +26,17 @@ same round trip.
 
 from __future__ import annotations
 
-from typing import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 
-from dynamixel_sdk import (COMM_NOT_AVAILABLE, COMM_PORT_BUSY, COMM_RX_CORRUPT,
-                           COMM_RX_TIMEOUT, COMM_SUCCESS, COMM_TX_ERROR, COMM_TX_FAIL)
+from dynamixel_sdk import (
+    COMM_NOT_AVAILABLE,
+    COMM_PORT_BUSY,
+    COMM_RX_CORRUPT,
+    COMM_RX_TIMEOUT,
+    COMM_SUCCESS,
+    COMM_TX_ERROR,
+    COMM_TX_FAIL,
+)
 from dynamixel_sdk.protocol2_packet_handler import Protocol2PacketHandler
 
 from . import protocol as p
@@ -38,6 +45,7 @@ from .errors import CorruptPacket, LimitError, NeckError, PortError, ServoError,
 from .port import NeckPort, open_port
 from .registers import RegisterAccess
 from .retries import Retrying
+
 # Reply and ServoInfo are re-exported: callers import them from ``neck_driver.bus``.
 from .status import FAST_SLOT_OVERHEAD, STATUS_OVERHEAD, Reply, ServoInfo, StatusChecks
 
@@ -81,14 +89,14 @@ class DynamixelBus(RegisterAccess, Retrying, StatusChecks):
 
     @classmethod
     def open(cls, url: str, *, baud: int = 1_000_000, latency_ms: float | None = None,
-             retries: int = 2, **kwargs) -> "DynamixelBus":
+             retries: int = 2, **kwargs) -> DynamixelBus:
         return cls(open_port(url, baudrate=baud, latency_ms=latency_ms), retries=retries,
                    **kwargs)
 
     def close(self) -> None:
         self.port.closePort()
 
-    def __enter__(self) -> "DynamixelBus":
+    def __enter__(self) -> DynamixelBus:
         return self
 
     def __exit__(self, *exc) -> None:

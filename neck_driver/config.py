@@ -59,8 +59,14 @@ from typing import Any
 from .control_table import BAUD_CODES, MODEL_BY_NAME
 from .errors import ConfigError
 from .profile import PROFILE_MODES, VELOCITY_BASED
-from .units import (MAX_TICK, RAD_PER_TICK, RAD_S2_PER_ACCELERATION_UNIT,
-                    RAD_S_PER_VELOCITY_UNIT, JointUnits, ticks_to_rad)
+from .units import (
+    MAX_TICK,
+    RAD_PER_TICK,
+    RAD_S2_PER_ACCELERATION_UNIT,
+    RAD_S_PER_VELOCITY_UNIT,
+    JointUnits,
+    ticks_to_rad,
+)
 
 SCHEMA_VERSION = 1
 JOINTS = ("pan", "tilt")
@@ -263,7 +269,7 @@ class HeadConfig:
     # -- dict form ------------------------------------------------------------------------
 
     @classmethod
-    def from_dict(cls, d: dict) -> "HeadConfig":
+    def from_dict(cls, d: dict) -> HeadConfig:
         if not isinstance(d, dict):
             raise ConfigError("a head configuration is a table of tables", key=None)
         _refuse_unknown(d, {"schema", "pan", "tilt", "bus", "geometry", "camera", "rest",

@@ -19,8 +19,14 @@ from __future__ import annotations
 
 from . import profile as prof
 from .config import JOINTS
-from .control_table import (DRIVE_REVERSE, DRIVE_TIME_BASED, DRIVE_TORQUE_ON_GOAL,
-                            MODE_POSITION, MODELS, Reg)
+from .control_table import (
+    DRIVE_REVERSE,
+    DRIVE_TIME_BASED,
+    DRIVE_TORQUE_ON_GOAL,
+    MODE_POSITION,
+    MODELS,
+    Reg,
+)
 from .errors import ModelMismatch, NeckError, ServoError, ServoTimeout
 from .joints import HOLD_REMEDY, HOLD_SLACK_TICKS, Joint, check_hold
 from .registers import decode_block

@@ -19,7 +19,7 @@ from __future__ import annotations
 import enum
 import importlib.util
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 
@@ -311,7 +311,7 @@ def _model_default(model: ModelInfo, reg: Reg, default):
     }[reg]
 
 
-@lru_cache(maxsize=None)
+@cache
 def control_table(model_number: int) -> ControlTable:
     """The control table of a supported model number (``ValueError`` otherwise)."""
     try:

@@ -13,8 +13,9 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
-import tomllib
 from pathlib import Path
+
+import tomllib
 
 from neck_driver.errors import ConfigError
 

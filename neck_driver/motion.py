@@ -38,15 +38,16 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import Iterator
 
 from . import profile as prof
 from .config import JOINTS
 from .control_table import Reg
 from .errors import HardwareAlert, LimitError, NeckError, OutsideLimits, decode_hardware_error
 from .joints import check_target, goal_ticks, present
-from .moves import plan as plan_moves, plan_move
+from .moves import plan as plan_moves
+from .moves import plan_move
 from .state import NeckState
 
 MOVE_ADDRESS = 108                    # Profile Acceleration 108, Profile Velocity 112, Goal 116

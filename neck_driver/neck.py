@@ -31,8 +31,15 @@ from .joints import make_joint
 from .motion import NeckMotion
 from .moves import JointCaps
 from .recovery import NeckRecovery
-from .state import (STATE_ADDRESS, STATE_HEAD, STATE_LENGTH, STATE_TAIL, STATE_TAIL_OFFSET,
-                    JointState, NeckState)
+from .state import (
+    STATE_ADDRESS,
+    STATE_HEAD,
+    STATE_LENGTH,
+    STATE_TAIL,
+    STATE_TAIL_OFFSET,
+    JointState,
+    NeckState,
+)
 from .units import load_fraction, voltage_volts
 
 
@@ -65,7 +72,7 @@ class Neck(NeckSetup, NeckMotion, NeckRecovery):
     @classmethod
     def connect(cls, url: str, config: HeadConfig | None = None, *, clock: Clock | None = None,
                 apply: bool = True, torque: bool = True, watchdog_s: float | None = None
-                ) -> "Neck":
+                ) -> Neck:
         """Open ``url``, check both servos, apply the configuration and (``torque``) hold.
 
         ``apply=False, torque=False`` connects without changing anything (monitoring,
@@ -103,7 +110,7 @@ class Neck(NeckSetup, NeckMotion, NeckRecovery):
     def close(self) -> None:
         self.bus.close()
 
-    def __enter__(self) -> "Neck":
+    def __enter__(self) -> Neck:
         return self
 
     def __exit__(self, *exc) -> None:

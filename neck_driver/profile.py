@@ -428,7 +428,7 @@ class Motion:
         self.target = x0 + sign * shape.distance
 
     @classmethod
-    def rest(cls, t: float, x: float) -> "Motion":
+    def rest(cls, t: float, x: float) -> Motion:
         return cls(t, x, 1, REST)
 
     def at(self, t: float) -> tuple[float, float]:

@@ -17,8 +17,8 @@ from the header to the last parameter, after stuffing.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Iterator, Union
 
 HEADER = b"\xff\xff\xfd\x00"
 BROADCAST_ID = 0xFE
@@ -155,7 +155,7 @@ class Status:
         return _frame(self.id, bytes((STATUS, self.error)) + bytes(self.params))
 
 
-Packet = Union[Instruction, Status]
+Packet = Instruction | Status
 
 
 def encode_instruction(packet_id: int, instruction: int, params: bytes = b"") -> bytes:
@@ -220,7 +220,7 @@ class DecodeError:
         return f"{self.kind} error in {self.raw.hex(' ')}"
 
 
-Decoded = Union[Instruction, Status, DecodeError]
+Decoded = Instruction | Status | DecodeError
 
 
 @dataclass

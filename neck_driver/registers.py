@@ -14,7 +14,8 @@ addresses and ranges are data in ``control_table``.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Iterable, Mapping
+from collections.abc import Iterable, Mapping
+from typing import TYPE_CHECKING
 
 from .control_table import ControlTable, Reg, control_table
 from .errors import LimitError

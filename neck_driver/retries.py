@@ -15,7 +15,7 @@ It does not own the transactions themselves (``bus``: ``_ping_once``, ``_sync_re
 from __future__ import annotations
 
 import time
-from typing import Iterable
+from collections.abc import Iterable
 
 from .errors import CorruptPacket, ServoTimeout
 from .status import FastUnsupported, Reply, ServoInfo

@@ -31,14 +31,13 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from dynamixel_sdk import (COMM_SUCCESS, GroupSyncRead, GroupSyncWrite,  # noqa: E402
-                           PacketHandler)
+from dynamixel_sdk import COMM_SUCCESS, GroupSyncRead, GroupSyncWrite, PacketHandler  # noqa: E402
 
 from neck_driver.clock import RealClock  # noqa: E402
-from neck_driver.port import SpinningUrlPort  # noqa: E402
 from neck_driver.config import default_config  # noqa: E402
 from neck_driver.fake import EmulatedServo, FakeBus, register_bus, unregister_bus  # noqa: E402
 from neck_driver.neck import Neck  # noqa: E402
+from neck_driver.port import SpinningUrlPort  # noqa: E402
 
 IDS = (1, 2)
 TARGETS = ((0.5, 0.2), (-0.5, -0.2))
@@ -162,8 +161,8 @@ def waiting_cpu(seconds: float, baud: int, return_delay: int) -> dict:
         name = f"bench-wait-{label}"
         url = _bus(name, wire_time=wire, baud=baud, return_delay=delay)
         try:
-            ours, n, over = loop_cpu(lambda: OurCycle(url, apply=False, baud=baud), seconds)
-            sdk, n2, over2 = loop_cpu(lambda: SdkCycle(url, baud), seconds)
+            ours, n, over = loop_cpu(lambda url=url: OurCycle(url, apply=False, baud=baud), seconds)
+            sdk, n2, over2 = loop_cpu(lambda url=url: SdkCycle(url, baud), seconds)
         finally:
             unregister_bus(name)
         out[label] = {"ours_cpu_fraction": ours, "sdk_cpu_fraction": sdk,

@@ -37,7 +37,6 @@ from neck_driver import protocol as p  # noqa: E402
 from neck_driver.clock import RealClock  # noqa: E402
 from neck_driver.port import SpinningUrlPort  # noqa: E402
 
-
 UrlPort = SpinningUrlPort  # the SDK's PortHandler over a pyserial URL
 
 

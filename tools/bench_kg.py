@@ -30,8 +30,9 @@ import random
 import statistics
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -183,12 +184,12 @@ def run(n_nodes: int, n_edges: int, deep: int, repeat: int, seed: int) -> dict[s
         pose = g.get_transform(*edge)
         for graph, label in ((g, "cached"), (baseline, "uncached_baseline")):
             graph.transform(*pair)  # warm
-            lookups[f"{name}.{label}"] = per_call(lambda graph=graph: graph.transform(*pair), repeat * 5)
+            lookups[f"{name}.{label}"] = per_call(lambda graph=graph, pair=pair: graph.transform(*pair), repeat * 5)
 
         def move(i: int, graph: kg.Graph = g, edge=edge, pose=pose) -> None:
             graph.set_transform(*edge, xyz=(pose.xyz[0] + (i % 2) * 1e-3, *pose.xyz[1:]), rpy=pose.rpy)
 
-        lookups[f"{name}.after_update"] = single_calls(move, lambda: g.transform(*pair), repeat)
+        lookups[f"{name}.after_update"] = single_calls(move, lambda pair=pair: g.transform(*pair), repeat)
         baseline.set_transform(*edge, pose=g.get_transform(*edge))
     results["transform_us"] = lookups
 
@@ -207,7 +208,7 @@ def run(n_nodes: int, n_edges: int, deep: int, repeat: int, seed: int) -> dict[s
     for graph, label in ((g, "cached"), (baseline, "uncached_baseline")):
         step = iter(range(10**9))
 
-        def one_cycle(graph: kg.Graph = graph) -> None:
+        def one_cycle(graph: kg.Graph = graph, step=step) -> None:
             graph.set_transform(*cycle_edge, xyz=(cycle_pose.xyz[0] + (next(step) % 2) * 1e-3, *cycle_pose.xyz[1:]),
                                 rpy=cycle_pose.rpy)
             for frame in others:

@@ -29,8 +29,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 import numpy as np  # noqa: E402
 
-from attention.planning import (BoxFovea, CoveragePlanner, ProfileMetric,  # noqa: E402
-                                lower_bound)
+from attention.planning import BoxFovea, CoveragePlanner, ProfileMetric, lower_bound  # noqa: E402
 
 METRIC = ProfileMetric(2.0, 8.0, 2.0, 8.0)
 FOVEA = BoxFovea.from_camera(58.0, 45.0, 0.5)
@@ -67,7 +66,7 @@ def bench_full(sizes, repeat: int, seed: int):
         targets = random_scene(n, rng)
         ids = [f"p.r.{i}" for i in range(n)]
 
-        def plan():
+        def plan(ids=ids, targets=targets):
             return CoveragePlanner(METRIC, DWELL, fovea=FOVEA, limits=LIMITS).update(ids, targets)
 
         p, times = timed(plan, repeat if n <= 60 else max(1, repeat // 3))
@@ -132,7 +131,7 @@ def bench_tables():
     for count in (1, 2, 3):
         targets = table_targets(count)
         ids = [f"table.t{t + 1}.{k}" for t in range(count) for k in range(10)]
-        (plan, times) = timed(lambda: CoveragePlanner(METRIC, DWELL, fovea=FOVEA)
+        (plan, times) = timed(lambda ids=ids, targets=targets: CoveragePlanner(METRIC, DWELL, fovea=FOVEA)
                               .update(ids, targets), 5)
         slid = CoveragePlanner(METRIC, DWELL, fovea=FOVEA, slack=1.0).update(ids, targets)
         lb = lower_bound(targets, FOVEA.half_extents(targets), METRIC, DWELL)

@@ -31,7 +31,8 @@ from __future__ import annotations
 
 import logging
 import threading
-from typing import Any, Callable, ClassVar, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, ClassVar
 
 from ..points import AttentionPoint, PointSink, make_points
 
@@ -52,7 +53,7 @@ class AttentionClient:
     def __init__(self, graph: Any, sink: PointSink, *, clock: Any = None,
                  points: Sequence[Sequence[float]] | None = None,
                  instance_points: Mapping[str, Sequence[Sequence[float]]] | None = None,
-                 on_error: Callable[["AttentionClient", BaseException], None] | None = None):
+                 on_error: Callable[[AttentionClient, BaseException], None] | None = None):
         if not self.type_name:
             raise TypeError(f"{type(self).__name__} has no type_name")
         self.graph = graph
@@ -185,7 +186,7 @@ class AttentionClient:
             self.active.clear()
             self._wanted.clear()
 
-    def __enter__(self) -> "AttentionClient":
+    def __enter__(self) -> AttentionClient:
         return self
 
     def __exit__(self, *exc: object) -> None:

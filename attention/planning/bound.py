@@ -74,12 +74,12 @@ as "settled", can come out lower. It is only as sound as the extents: BoxFovea's
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .fixations import clique_candidates, components, _masks
+from .fixations import _masks, clique_candidates, components
 from .fovea import as_limits, boxes_overlap, pose_boxes
 from .setcover import solve_set_cover
 from .tour import held_karp, held_karp_path
@@ -95,7 +95,7 @@ class LowerBound:
     exact: H and P were computed exactly for this S."""
 
     seconds: float
-    witness: Tuple[int, ...]
+    witness: tuple[int, ...]
     argument: str
     cycle_s: float
     path_s: float
@@ -103,7 +103,7 @@ class LowerBound:
     exact: bool
 
 
-def region_times(lo: np.ndarray, hi: np.ndarray, metric) -> Tuple[np.ndarray, np.ndarray]:
+def region_times(lo: np.ndarray, hi: np.ndarray, metric) -> tuple[np.ndarray, np.ndarray]:
     """(w, compatible): lower-bounded move times between regions, and box overlap."""
     compat = boxes_overlap(lo, hi)
     gap = np.maximum(0.0, np.maximum(lo[None, :, :] - hi[:, None, :],
@@ -130,7 +130,7 @@ def mst_cost(W: np.ndarray) -> float:
     return float(total)
 
 
-def _one_tree(W: np.ndarray) -> Tuple[float, np.ndarray]:
+def _one_tree(W: np.ndarray) -> tuple[float, np.ndarray]:
     k = len(W)
     sub = W[1:, 1:]
     deg = np.zeros(k)
@@ -176,7 +176,7 @@ def one_tree_bound(W: np.ndarray, iterations: int = 60) -> float:
     return best
 
 
-def max_independent_set(compat: np.ndarray, node_budget: int = 20000) -> Tuple[List[int], bool]:
+def max_independent_set(compat: np.ndarray, node_budget: int = 20000) -> tuple[list[int], bool]:
     """Maximum set of pairwise incompatible points (bitmask branch and bound)."""
     n = len(compat)
     adj = [int(sum(1 << j for j in np.flatnonzero(compat[i]) if j != i)) for i in range(n)]
@@ -184,7 +184,7 @@ def max_independent_set(compat: np.ndarray, node_budget: int = 20000) -> Tuple[L
     best = _greedy_independent(compat, order)
     state = {"best": list(best), "nodes": 0, "aborted": False}
 
-    def search(cand: int, cur: List[int]) -> None:
+    def search(cand: int, cur: list[int]) -> None:
         state["nodes"] += 1
         if state["nodes"] > node_budget:
             state["aborted"] = True
@@ -206,7 +206,7 @@ def max_independent_set(compat: np.ndarray, node_budget: int = 20000) -> Tuple[L
     return sorted(state["best"]), not state["aborted"]
 
 
-def _greedy_independent(compat: np.ndarray, order) -> List[int]:
+def _greedy_independent(compat: np.ndarray, order) -> list[int]:
     free = np.ones(len(compat), dtype=bool)
     out = []
     for i in order:
@@ -226,8 +226,8 @@ def _cover_lower_bound(lo, hi, node_budget: int) -> int:
 
 
 def lower_bound(targets, extents, metric, dwell: float, *, limits=None, velocities=None,
-                idx: Optional[Sequence[int]] = None, exact_limit: int = 12, tries: int = 8,
-                seed: int = 0, node_budget: int = 4000) -> Optional[LowerBound]:
+                idx: Sequence[int] | None = None, exact_limit: int = 12, tries: int = 8,
+                seed: int = 0, node_budget: int = 4000) -> LowerBound | None:
     """Lower bound (seconds) on the largest gap of any schedule; None when points move.
 
     targets (n, 2) target poses; extents (n, 2) conservative half-extents of the regions;
@@ -256,7 +256,7 @@ def lower_bound(targets, extents, metric, dwell: float, *, limits=None, velociti
         candidates.add(tuple(_greedy_independent(compat, rng.permutation(n))))
     # Any cover needs a pose per member of an independent set, so K >= |S| too.
     K = max(K, max(len(S) for S in candidates))
-    best: Optional[LowerBound] = None
+    best: LowerBound | None = None
     for S in sorted(candidates):
         Wsub = w[np.ix_(S, S)]
         exact = len(S) <= exact_limit

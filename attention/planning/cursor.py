@@ -16,19 +16,19 @@ successor.
 
 from __future__ import annotations
 
-from typing import Callable, Iterable, List, Optional, Sequence, Set, Tuple
+from collections.abc import Callable, Iterable, Sequence
 
 __all__ = ["Cursor"]
 
 
 class Cursor:
     def __init__(self) -> None:
-        self.last: Optional[int] = None
-        self.done: Set[str] = set()
+        self.last: int | None = None
+        self.done: set[str] = set()
         self.cycle = 0
 
     def next(self, tour: Sequence[int], ids_of: Callable[[int], Sequence[str]],
-             start: int = 0) -> Tuple[int, Tuple[str, ...]]:
+             start: int = 0) -> tuple[int, tuple[str, ...]]:
         """(key, credited ids) of the next fixation. `start`: tour position to begin at when
         there is no last fixation (e.g. the one nearest to the head)."""
         if not tour:
@@ -49,7 +49,7 @@ class Cursor:
         self.last = pick
         return pick, credit
 
-    def spliced(self, tour: List[int], key: int) -> None:
+    def spliced(self, tour: list[int], key: int) -> None:
         """Remove `key` from `tour` (in place) and keep the walk's place."""
         i = tour.index(key)
         pred = tour[i - 1] if len(tour) > 1 else None

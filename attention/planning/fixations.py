@@ -28,8 +28,8 @@ limits, or `covers` rejects every pose tried) is unreachable: reported, never as
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -50,16 +50,16 @@ class FixationSet:
     was proven minimum among the candidates."""
 
     poses: np.ndarray
-    members: Tuple[np.ndarray, ...]
+    members: tuple[np.ndarray, ...]
     unreachable: np.ndarray
     optimal: bool
 
 
-def components(overlap: np.ndarray) -> List[np.ndarray]:
+def components(overlap: np.ndarray) -> list[np.ndarray]:
     """Connected components of a symmetric bool adjacency matrix (local indices)."""
     n = len(overlap)
     label = np.full(n, -1)
-    comps: List[np.ndarray] = []
+    comps: list[np.ndarray] = []
     for s in range(n):
         if label[s] >= 0:
             continue
@@ -75,7 +75,7 @@ def components(overlap: np.ndarray) -> List[np.ndarray]:
     return comps
 
 
-def clique_candidates(lo: np.ndarray, hi: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+def clique_candidates(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Maximal cliques of boxes (see module docstring): (membership (q, c) bool, centres (q, 2))."""
     c = len(lo)
     ov = boxes_overlap(lo, hi)
@@ -111,14 +111,14 @@ def _maximal(sets: np.ndarray) -> np.ndarray:
     return np.flatnonzero(~np.any(outside < 0.5, axis=1))
 
 
-def _masks(held: np.ndarray) -> List[int]:
+def _masks(held: np.ndarray) -> list[int]:
     packed = np.packbits(held, axis=1, bitorder="little")
     return [int.from_bytes(row.tobytes(), "little") for row in packed]
 
 
 def assign_and_centre(poses: np.ndarray, held: np.ndarray, targets: np.ndarray,
                       extents: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                      covers: Covers, idx: np.ndarray, limits) -> Tuple[np.ndarray, List[np.ndarray]]:
+                      covers: Covers, idx: np.ndarray, limits) -> tuple[np.ndarray, list[np.ndarray]]:
     """Credit each point of `idx` to one chosen pose and re-centre the poses on their members.
 
     held (k, len(idx)) says which chosen pose holds which point. A point goes to the pose that
@@ -131,7 +131,7 @@ def assign_and_centre(poses: np.ndarray, held: np.ndarray, targets: np.ndarray,
     off = np.where(held, off, np.inf)
     owner = np.argmin(off, axis=0)
     out_poses = poses.copy()
-    members: List[np.ndarray] = []
+    members: list[np.ndarray] = []
     for f in range(len(poses)):
         mem = idx[owner == f]
         members.append(mem)
@@ -145,7 +145,7 @@ def assign_and_centre(poses: np.ndarray, held: np.ndarray, targets: np.ndarray,
 
 
 def plan_fixations(targets, covers: Covers, extents, limits=None, *,
-                   idx: Optional[Sequence[int]] = None, node_budget: int = 4000) -> FixationSet:
+                   idx: Sequence[int] | None = None, node_budget: int = 4000) -> FixationSet:
     """Minimum (near-minimum for big components) fixations holding the points `idx` (all by
     default). `limits`: anything `fovea.as_limits` takes."""
     limits = as_limits(limits)
@@ -155,8 +155,8 @@ def plan_fixations(targets, covers: Covers, extents, limits=None, *,
     lo, hi, nonempty = pose_boxes(targets, extents, limits)
     cand = sel[nonempty[sel]]
     unreachable = [sel[~nonempty[sel]]]
-    all_poses: List[np.ndarray] = []
-    all_members: List[np.ndarray] = []
+    all_poses: list[np.ndarray] = []
+    all_members: list[np.ndarray] = []
     optimal = True
     if len(cand):
         for comp in components(boxes_overlap(lo[cand], hi[cand])):

@@ -34,7 +34,8 @@ true one. cos is floored so the pan half-width never exceeds pi.
 from __future__ import annotations
 
 import math
-from typing import Callable, NamedTuple, Optional, Sequence
+from collections.abc import Callable, Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -57,7 +58,7 @@ class JointLimits(NamedTuple):
     hi: np.ndarray
 
 
-def as_limits(limits) -> Optional[JointLimits]:
+def as_limits(limits) -> JointLimits | None:
     """Normalise joint limits: None (no limits), a `JointLimits` (returned as is), or
     ((pan_lo, pan_hi), (tilt_lo, tilt_hi)) in radians. Every public entry point of the
     package calls this, so any of the three forms may be passed anywhere."""
@@ -90,7 +91,7 @@ class BoxFovea:
         self.half_tilt = float(half_tilt)
 
     @classmethod
-    def from_camera(cls, hfov_deg: float, vfov_deg: float, fovea: float) -> "BoxFovea":
+    def from_camera(cls, hfov_deg: float, vfov_deg: float, fovea: float) -> BoxFovea:
         """The central `fovea` fraction of a camera's field of view (e.g. 58 x 45 deg, 0.5)."""
         return cls(math.radians(hfov_deg) * fovea / 2.0, math.radians(vfov_deg) * fovea / 2.0)
 
@@ -159,7 +160,7 @@ def box_covers(lo, hi) -> Covers:
 
 def probe_extents(covers: Covers, targets, *, rays: int = 16, max_extent: float = math.pi / 2,
                   margin: float = 1.15, iterations: int = 24,
-                  idx: Optional[Sequence[int]] = None) -> np.ndarray:
+                  idx: Sequence[int] | None = None) -> np.ndarray:
     """Estimate region half-extents of a black-box `covers` by bisection along rays.
 
     For each point and each of `rays` directions around its target pose, find how far the

@@ -48,7 +48,7 @@ triangle 2 sqrt(D/a)); both remain concave with t(0) = 0, so the proof holds.
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -101,7 +101,7 @@ class ProfileMetric:
         self.pan_excess, self.tilt_excess = float(pan_excess), float(tilt_excess)
 
     @classmethod
-    def from_model(cls, model, excess: float = 0.0) -> "ProfileMetric":
+    def from_model(cls, model, excess: float = 0.0) -> ProfileMetric:
         """Copy a model with attributes pan_velocity, pan_acceleration, tilt_velocity,
         tilt_acceleration and optionally pan_excess, tilt_excess (e.g. the server's
         `MoveTimeModel`) without importing it."""

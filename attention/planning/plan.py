@@ -6,7 +6,6 @@ owns how they are computed.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Tuple
 
 __all__ = ["Fixation", "Plan", "Target"]
 
@@ -17,9 +16,9 @@ class Fixation:
     credited with by the tour. holds: every current point its fovea holds (run-time credit)."""
 
     key: int
-    pose: Tuple[float, float]
-    point_ids: Tuple[str, ...]
-    holds: Tuple[str, ...]
+    pose: tuple[float, float]
+    point_ids: tuple[str, ...]
+    holds: tuple[str, ...]
 
 
 @dataclass(frozen=True)
@@ -29,11 +28,11 @@ class Plan:
     legs + len(fixations) * dwell_s; unreachable: ids no pose within the limits holds;
     rebuilt: this plan came from a full build rather than a repair."""
 
-    fixations: Tuple[Fixation, ...]
-    legs_s: Tuple[float, ...]
+    fixations: tuple[Fixation, ...]
+    legs_s: tuple[float, ...]
     dwell_s: float
     cycle_time_s: float
-    unreachable: Tuple[str, ...]
+    unreachable: tuple[str, ...]
     rebuilt: bool
 
     @property
@@ -43,7 +42,7 @@ class Plan:
         return max(0.0, self.cycle_time_s - self.dwell_s) if self.fixations else 0.0
 
     @property
-    def order(self) -> Tuple[int, ...]:
+    def order(self) -> tuple[int, ...]:
         return tuple(f.key for f in self.fixations)
 
 
@@ -53,7 +52,7 @@ class Target:
     predicted move time from the current pose, the points this visit credits, the cycle."""
 
     fixation: Fixation
-    pose: Tuple[float, float]
+    pose: tuple[float, float]
     move_time_s: float
-    credit: Tuple[str, ...]
+    credit: tuple[str, ...]
     cycle: int

@@ -40,7 +40,7 @@ points. The poses of an update are taken as "now": call `update` right before
 
 from __future__ import annotations
 
-from typing import Dict, List, Optional, Sequence, Tuple
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -49,8 +49,15 @@ from .fixations import plan_fixations
 from .fovea import as_limits, clamp_to_limits, pose_boxes, probe_extents
 from .metric import move_time_matrix
 from .plan import Fixation, Plan, Target
-from .repair import (Fix, best_absorb, fixation_boxes, insertion_cost, neighbours, recentre,
-                     try_dissolve)
+from .repair import (
+    Fix,
+    best_absorb,
+    fixation_boxes,
+    insertion_cost,
+    neighbours,
+    recentre,
+    try_dissolve,
+)
 from .slide import slide_poses
 from .tour import cheapest_insertion, direction_vote, improve, legs, orient_like, solve_tour
 
@@ -87,19 +94,19 @@ class CoveragePlanner:
         if not 0.0 <= slack <= 1.0:
             raise ValueError("slack must be in [0, 1]")
         self.slack = float(slack)
-        self._ids: List[str] = []
-        self._index: Dict[str, int] = {}
+        self._ids: list[str] = []
+        self._index: dict[str, int] = {}
         self._targets = np.zeros((0, 2))
-        self._vel: Optional[np.ndarray] = None
+        self._vel: np.ndarray | None = None
         self._extents = np.zeros((0, 2))
         self._covers = None
-        self._fixes: Dict[int, Fix] = {}
-        self._tour: List[int] = []
+        self._fixes: dict[int, Fix] = {}
+        self._tour: list[int] = []
         self._unreachable: set = set()
         self._next_key = 0
         self._cursor = Cursor()
-        self._plan: Optional[Plan] = None
-        self._probe_cache: Dict[str, Tuple[np.ndarray, np.ndarray]] = {}
+        self._plan: Plan | None = None
+        self._probe_cache: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     # ------------------------------------------------------------------ inputs
     def _mm(self, A, B) -> np.ndarray:
@@ -187,7 +194,7 @@ class CoveragePlanner:
         return self._plan
 
     @property
-    def plan(self) -> Optional[Plan]:
+    def plan(self) -> Plan | None:
         return self._plan
 
     # ------------------------------------------------------------------ build / repair
@@ -238,11 +245,11 @@ class CoveragePlanner:
                 self._cursor.last = order[int(np.argmax(score))]
         self._plan = self._make_plan(rebuilt=True)
 
-    def _repair(self, removed: set, added: List[str], moved: set) -> None:
+    def _repair(self, removed: set, added: list[str], moved: set) -> None:
         idx = self._index
         covers, lo, hi, limits = self._covers, self._lo, self._hi, self.limits
         self._cursor.forget(removed)
-        place: List[int] = [idx[p] for p in added]
+        place: list[int] = [idx[p] for p in added]
         for pid in list(self._unreachable):
             if pid in removed:
                 self._unreachable.discard(pid)
@@ -310,7 +317,7 @@ class CoveragePlanner:
                 gone = True
         return gone
 
-    def _place(self, place: List[int]) -> set:
+    def _place(self, place: list[int]) -> set:
         """Give every index in `place` a fixation, or mark it unreachable; returns the keys
         of the fixations that changed."""
         changed = set()
@@ -370,7 +377,7 @@ class CoveragePlanner:
         held = (np.asarray(self._covers(P, reach), dtype=bool).reshape(len(P), len(reach))
                 if len(P) and reach else np.zeros((len(P), 0), dtype=bool))
         rows, cols = np.nonzero(held)
-        holds: List[List[str]] = [[] for _ in range(len(P))]
+        holds: list[list[str]] = [[] for _ in range(len(P))]
         for r, c in zip(rows.tolist(), cols.tolist()):
             holds[r].append(ids[reach[c]])
         fixations = tuple(
@@ -383,7 +390,7 @@ class CoveragePlanner:
                     tuple(sorted(self._unreachable)), rebuilt)
 
     # ------------------------------------------------------------------ cursor
-    def next_fixation(self, current_pose=None) -> Optional[Target]:
+    def next_fixation(self, current_pose=None) -> Target | None:
         """The next fixation of the cyclic walk (see `cursor.py`), aimed, or None when there
         is nothing to look at. With no previous fixation the walk starts at the one nearest
         to `current_pose`."""
@@ -398,7 +405,7 @@ class CoveragePlanner:
         fx = next(f for f in self._plan.fixations if f.key == pick)
         return Target(fx, (float(aim[0]), float(aim[1])), eta, credit, self._cursor.cycle)
 
-    def _aim(self, fix: Fix, current_pose) -> Tuple[np.ndarray, float]:
+    def _aim(self, fix: Fix, current_pose) -> tuple[np.ndarray, float]:
         aim = fix.pose.copy()
         cur = None if current_pose is None else np.asarray(current_pose, dtype=float)
         eta = 0.0 if cur is None else float(self._mm(cur[None], aim[None])[0, 0])
@@ -420,7 +427,7 @@ class CoveragePlanner:
         """Count extra credits in the current cycle (e.g. points the server saw in the fovea)."""
         self._cursor.mark(pid for pid in point_ids if pid in self._index)
 
-    def resume_after(self, key: Optional[int]) -> None:
+    def resume_after(self, key: int | None) -> None:
         """Continue the walk after fixation `key` (None: at the one nearest the head)."""
         if key is not None and key not in self._fixes:
             raise KeyError(f"no fixation {key}")

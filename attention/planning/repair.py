@@ -14,8 +14,8 @@ arrays) of the points it is credited with. The tour is a list of fixation keys.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -31,12 +31,12 @@ class Fix:
     ids, the identity that survives between updates (indices are re-derived from it)."""
 
     pose: np.ndarray
-    members: List[int] = field(default_factory=list)
-    ids: List[str] = field(default_factory=list)
+    members: list[int] = field(default_factory=list)
+    ids: list[str] = field(default_factory=list)
 
 
 def common_box(lo: np.ndarray, hi: np.ndarray, idx: Sequence[int]
-               ) -> Tuple[np.ndarray, np.ndarray]:
+               ) -> tuple[np.ndarray, np.ndarray]:
     idx = np.asarray(idx, dtype=int)
     return lo[idx].max(axis=0), hi[idx].min(axis=0)
 
@@ -70,8 +70,8 @@ def insertion_cost(metric_matrix, tour_poses: np.ndarray, pose: np.ndarray) -> f
     return float(np.min(to + to[nxt] - base))
 
 
-def fixation_boxes(tour: List[int], fixes: Dict[int, Fix], lo, hi
-                   ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def fixation_boxes(tour: list[int], fixes: dict[int, Fix], lo, hi
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Per fixation of the tour: the common box of its points (where it may move and still
     hold them all) and the union box (what it could reach), as (clo, chi, ulo, uhi)."""
     sizes = np.array([len(fixes[k].members) for k in tour])
@@ -91,9 +91,9 @@ def fixation_boxes(tour: List[int], fixes: Dict[int, Fix], lo, hi
     return clo, chi, ulo, uhi
 
 
-def best_absorb(group: Sequence[int], tour: List[int], fixes: Dict[int, Fix],
+def best_absorb(group: Sequence[int], tour: list[int], fixes: dict[int, Fix],
                 lo, hi, covers: Covers, limits, metric_matrix
-                ) -> Optional[Tuple[int, np.ndarray, float]]:
+                ) -> tuple[int, np.ndarray, float] | None:
     """The existing fixation that can take every point of `group` with the least extra travel.
 
     A fixation qualifies when the common box of its members and the group is non-empty and
@@ -130,7 +130,7 @@ def best_absorb(group: Sequence[int], tour: List[int], fixes: Dict[int, Fix],
     return tour[int(feasible[b])], centres[b], float(extra[b])
 
 
-def neighbours(keys: Sequence[int], tour: List[int], fixes: Dict[int, Fix], lo, hi) -> List[int]:
+def neighbours(keys: Sequence[int], tour: list[int], fixes: dict[int, Fix], lo, hi) -> list[int]:
     """Fixations whose points' boxes touch those of `keys` (the only ones that could take
     their points or give them theirs), `keys` included, in tour order."""
     pos = [tour.index(k) for k in keys if k in fixes and k in tour]
@@ -142,7 +142,7 @@ def neighbours(keys: Sequence[int], tour: List[int], fixes: Dict[int, Fix], lo, 
     return [tour[i] for i in np.flatnonzero(near)]
 
 
-def try_dissolve(key: int, tour: List[int], fixes: Dict[int, Fix], lo, hi, covers: Covers,
+def try_dissolve(key: int, tour: list[int], fixes: dict[int, Fix], lo, hi, covers: Covers,
                  limits, metric_matrix, dwell: float) -> bool:
     """Hand every point of fixation `key` to the other fixations (as they are, or shifted
     by `best_absorb`) if that costs less travel than the dwell and legs it saves. On success

@@ -16,14 +16,15 @@ same object the attention lower bound uses.
 
 from __future__ import annotations
 
-from typing import List, NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import NamedTuple
 
 __all__ = ["solve_set_cover", "packing_lower_bound", "greedy_cover", "swap_two_for_one",
            "CoverResult"]
 
 
 class CoverResult(NamedTuple):
-    chosen: List[int]     # indices of the chosen sets
+    chosen: list[int]     # indices of the chosen sets
     optimal: bool         # proven minimum
     lower: int            # proven lower bound on the minimum cover size (= len(chosen) if optimal)
 
@@ -35,7 +36,7 @@ def _bits(mask: int):
         mask ^= low
 
 
-def _co_cover(sets: Sequence[int], universe: int) -> List[int]:
+def _co_cover(sets: Sequence[int], universe: int) -> list[int]:
     co = [0] * universe
     for s in sets:
         for e in _bits(s):
@@ -54,7 +55,7 @@ def packing_lower_bound(uncovered: int, co: Sequence[int]) -> int:
     return count
 
 
-def _relabel(sets: List[int], universe: int) -> List[int]:
+def _relabel(sets: list[int], universe: int) -> list[int]:
     """The same sets with elements renumbered by increasing co-coverable count (the set
     indices, which the caller gets back, do not change)."""
     co = _co_cover(sets, universe)
@@ -71,10 +72,10 @@ def _relabel(sets: List[int], universe: int) -> List[int]:
     return out
 
 
-def greedy_cover(sets: Sequence[int], target: int) -> List[int]:
+def greedy_cover(sets: Sequence[int], target: int) -> list[int]:
     """Classic greedy (most new elements first; ties to the lower index), then drop sets made
     redundant by later choices."""
-    chosen: List[int] = []
+    chosen: list[int] = []
     uncovered = target
     while uncovered:
         best, gain = -1, 0
@@ -97,7 +98,7 @@ def greedy_cover(sets: Sequence[int], target: int) -> List[int]:
     return chosen
 
 
-def swap_two_for_one(sets: Sequence[int], chosen: Sequence[int], target: int) -> List[int]:
+def swap_two_for_one(sets: Sequence[int], chosen: Sequence[int], target: int) -> list[int]:
     """Local improvement: while some pair of chosen sets can be replaced by ONE set that
     covers what only they cover, do it (each swap saves a fixation)."""
     chosen = list(chosen)
@@ -141,14 +142,14 @@ def solve_set_cover(sets: Sequence[int], universe: int, *, node_budget: int = 20
     if len(best) <= root_lb:
         return CoverResult(best, True, len(best))
     # For each element, the sets containing it, biggest first (good covers found early).
-    holders: List[List[int]] = [[] for _ in range(universe)]
+    holders: list[list[int]] = [[] for _ in range(universe)]
     for i in sorted(range(len(sets)), key=lambda i: -sets[i].bit_count()):
         for e in _bits(sets[i]):
             holders[e].append(i)
     max_size = max(s.bit_count() for s in sets)
     state = {"nodes": 0, "best": list(best), "aborted": False}
 
-    def search(uncovered: int, chosen: List[int]) -> None:
+    def search(uncovered: int, chosen: list[int]) -> None:
         if state["aborted"]:
             return
         state["nodes"] += 1

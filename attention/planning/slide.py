@@ -18,7 +18,7 @@ per-axis choice). A move is taken only if it strictly improves, so passes conver
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

@@ -17,7 +17,6 @@ asymmetric D only Or-opt is used.
 from __future__ import annotations
 
 from functools import lru_cache
-from typing import Optional, Tuple
 
 import numpy as np
 
@@ -54,7 +53,7 @@ def _layers(k: int):
     return [masks[pop == s] for s in range(k + 1)]
 
 
-def _dp(D: np.ndarray, cycle: bool) -> Tuple[float, np.ndarray]:
+def _dp(D: np.ndarray, cycle: bool) -> tuple[float, np.ndarray]:
     k = len(D)
     full = 1 << k
     bits = (1 << np.arange(k)).astype(np.int64)
@@ -90,7 +89,7 @@ def _dp(D: np.ndarray, cycle: bool) -> Tuple[float, np.ndarray]:
     return cost, np.array(order[::-1], dtype=int)
 
 
-def held_karp(D: np.ndarray) -> Tuple[float, np.ndarray]:
+def held_karp(D: np.ndarray) -> tuple[float, np.ndarray]:
     """Exact minimum Hamiltonian cycle: (cost, order starting at node 0). O(2^k k^2)."""
     D = np.asarray(D, dtype=float)
     k = len(D)
@@ -101,7 +100,7 @@ def held_karp(D: np.ndarray) -> Tuple[float, np.ndarray]:
     return _dp(D, cycle=True)
 
 
-def held_karp_path(D: np.ndarray) -> Tuple[float, np.ndarray]:
+def held_karp_path(D: np.ndarray) -> tuple[float, np.ndarray]:
     """Exact minimum Hamiltonian path with free endpoints: (cost, order)."""
     D = np.asarray(D, dtype=float)
     if len(D) <= 1:
@@ -129,7 +128,7 @@ def _two_opt_mask(k: int) -> np.ndarray:
     return m
 
 
-def two_opt_move(D: np.ndarray, t: np.ndarray) -> Optional[np.ndarray]:
+def two_opt_move(D: np.ndarray, t: np.ndarray) -> np.ndarray | None:
     """The best improving 2-opt move applied to t, or None when t is 2-opt optimal."""
     k = len(t)
     if k < 4:
@@ -152,7 +151,7 @@ def two_opt_move(D: np.ndarray, t: np.ndarray) -> Optional[np.ndarray]:
 
 
 def or_opt_move(D: np.ndarray, t: np.ndarray, max_seg: int = 3,
-                allow_reverse: bool = True) -> Optional[np.ndarray]:
+                allow_reverse: bool = True) -> np.ndarray | None:
     """The best improving Or-opt move (a segment of 1..max_seg nodes moved elsewhere, possibly
     reversed) applied to t, or None."""
     k = len(t)

@@ -4,10 +4,23 @@ Importing this package registers the built-in policies; a new policy is a module
 :class:`Policy` subclass decorated with :func:`register`, imported here.
 """
 
-from .base import (POLICIES, Context, Decision, HeadState, Policy, PointView, make_policy,
-                   policy_names, register)
-from . import paper, round_robin, scan  # noqa: F401  (registration)
-from . import coverage  # noqa: F401  (registration, after the paper's three)
+from . import (  # noqa: F401  (registration)
+                   coverage,  # noqa: F401  (registration, after the paper's three)
+                   paper,
+                   round_robin,
+                   scan,
+)
+from .base import (
+                   POLICIES,
+                   Context,
+                   Decision,
+                   HeadState,
+                   PointView,
+                   Policy,
+                   make_policy,
+                   policy_names,
+                   register,
+)
 
 __all__ = ["POLICIES", "Context", "Decision", "HeadState", "Policy", "PointView", "make_policy",
            "policy_names", "register"]

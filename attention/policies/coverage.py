@@ -67,14 +67,15 @@ from __future__ import annotations
 import copy
 import logging
 import math
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 from ..kinematics import HeadModel
 from ..planning import BoxFovea, CoveragePlanner, ProfileMetric
 from ..planning.slide import slide_poses
-from .base import Context, Decision, HeadState, Policy, PointView, register
+from .base import Context, Decision, HeadState, PointView, Policy, register
 
 __all__ = ["CoveragePolicy", "camera_covers", "head_limits", "longest_wait"]
 
@@ -241,7 +242,7 @@ class CoveragePolicy(Policy):
             return
         if self.join == "best":
             # The planner's cursor is read, never changed: both walks run on copies.
-            cursor = getattr(planner, "_cursor")
+            cursor = planner._cursor
             pose, plan, metric = (state.pan, state.tilt), planner.plan, planner.metric
             now = longest_wait(plan, copy.deepcopy(cursor), pose, ctx.now, self._last, metric)
             later = copy.deepcopy(cursor)

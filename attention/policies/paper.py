@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Context, Decision, HeadState, Policy, PointView, epoch_order, register, rule_three
+from .base import Context, Decision, HeadState, PointView, Policy, epoch_order, register, rule_three
 
 __all__ = ["PaperPolicy"]
 

@@ -8,7 +8,7 @@ It ignores head movement entirely; that is the point of the baseline.
 
 from __future__ import annotations
 
-from .base import Context, Decision, HeadState, Policy, PointView, epoch_order, register
+from .base import Context, Decision, HeadState, PointView, Policy, epoch_order, register
 from .paper import decide
 
 __all__ = ["RoundRobinPolicy"]

@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from .base import Context, Decision, HeadState, Policy, PointView, register
+from .base import Context, Decision, HeadState, PointView, Policy, register
 
 __all__ = ["ScanPolicy", "scan_columns"]
 

@@ -60,7 +60,8 @@ its head. Exposing the graph therefore takes, all in Zenoh's own configuration
 from __future__ import annotations
 
 import socket
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 from ..errors import InvalidValue
 

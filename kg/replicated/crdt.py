@@ -73,7 +73,8 @@ from __future__ import annotations
 import hashlib
 import time
 import zlib
-from typing import Any, Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any
 
 from ..model import TEXT, TRANSFORM, Pose
 
@@ -139,7 +140,7 @@ class NodeState:
         self.first, self.type = first, kind
         self.live = frozenset(c for c, t in adds.items() if t == kind) if len(adds) > 1 else frozenset((first,))
 
-    def copy(self) -> "NodeState":
+    def copy(self) -> NodeState:
         return NodeState(self.removed, dict(self.adds))
 
 
@@ -148,7 +149,7 @@ class Reg(tuple):
 
     __slots__ = ()
 
-    def __new__(cls, inc_s: Stamp, inc_t: Stamp, stamp: Stamp, pose: Pose | None) -> "Reg":
+    def __new__(cls, inc_s: Stamp, inc_t: Stamp, stamp: Stamp, pose: Pose | None) -> Reg:
         return tuple.__new__(cls, (inc_s, inc_t, stamp, pose))
 
     inc_s = property(lambda self: self[0])
@@ -164,7 +165,7 @@ class EdgeState:
         self.removed = removed
         self.regs: dict[Stamp, Reg] = regs if regs is not None else {}
 
-    def copy(self) -> "EdgeState":
+    def copy(self) -> EdgeState:
         return EdgeState(self.removed, dict(self.regs))
 
 

@@ -38,8 +38,9 @@ compares the result with the state's from-scratch answer.
 from __future__ import annotations
 
 import uuid
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
-from typing import Any, Callable, Iterator, Mapping
+from typing import Any
 
 from ..errors import InvalidValue, SchemaError
 from ..graph import Graph
@@ -151,14 +152,14 @@ class ReplicatedGraph(Graph):
         if self._replicator is not None:
             self._replicator.close()
 
-    def __enter__(self) -> "ReplicatedGraph":
+    def __enter__(self) -> ReplicatedGraph:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], **options: Any) -> "ReplicatedGraph":
+    def from_dict(cls, data: Mapping[str, Any], **options: Any) -> ReplicatedGraph:
         from ..files import graph_from_dict
 
         return graph_from_dict(data, cls(**options))  # type: ignore[return-value]
@@ -206,7 +207,7 @@ class ReplicatedGraph(Graph):
         return events
 
     @contextmanager
-    def transaction(self) -> Iterator["ReplicatedGraph"]:
+    def transaction(self) -> Iterator[ReplicatedGraph]:
         with super().transaction():
             yield self
         self._flush()

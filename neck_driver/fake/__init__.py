@@ -20,8 +20,7 @@ import serial
 
 from neck_driver.fake.bus import FakeBus, Faults, GoalEntry, HistoryEntry
 from neck_driver.fake.motion import profile_time
-from neck_driver.fake.registry import (
-    build_bus, demo_bus, get_bus, register_bus, unregister_bus)
+from neck_driver.fake.registry import build_bus, demo_bus, get_bus, register_bus, unregister_bus
 from neck_driver.fake.servo import EmulatedServo, ServoFault
 
 if __name__ not in serial.protocol_handler_packages:

@@ -39,8 +39,9 @@ from __future__ import annotations
 import random
 import threading
 from collections import deque
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Iterable, NamedTuple
+from typing import NamedTuple
 
 from neck_driver import protocol as p
 from neck_driver.clock import RealClock

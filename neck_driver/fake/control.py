@@ -31,7 +31,8 @@ import json
 import math
 import textwrap
 import time
-from typing import Any, Callable, NamedTuple
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 from neck_driver import protocol as p
 from neck_driver.control_table import Reg

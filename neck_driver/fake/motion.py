@@ -109,7 +109,7 @@ class Trajectory:
         self.end = segments[-1].t1 if segments else start
 
     @classmethod
-    def hold(cls, t: float, x: float) -> "Trajectory":
+    def hold(cls, t: float, x: float) -> Trajectory:
         return cls(t, x, [], PROFILE_STEP)
 
     def at(self, t: float) -> tuple[float, float]:

@@ -45,13 +45,13 @@ class PtyBridge:
         self._stop = threading.Event()
         self.error: BaseException | None = None
 
-    def __enter__(self) -> "PtyBridge":
+    def __enter__(self) -> PtyBridge:
         return self.start()
 
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def start(self) -> "PtyBridge":
+    def start(self) -> PtyBridge:
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)
         baud = self.bus.servos[0].baud if self.bus.servos else 1_000_000

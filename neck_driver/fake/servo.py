@@ -41,19 +41,43 @@ from __future__ import annotations
 import functools
 import math
 import threading
-from functools import lru_cache
-from typing import Callable
+from collections.abc import Callable
 
 from neck_driver import protocol as p
 from neck_driver.clock import RealClock
 from neck_driver.control_table import (
-    BAUD_CODES, BAUD_RATES, DRIVE_REVERSE, DRIVE_TIME_BASED, DRIVE_TORQUE_ON_GOAL, EEPROM_END,
-    HW_INPUT_VOLTAGE, HW_OVERHEATING, HW_OVERLOAD, MODE_EXTENDED_POSITION, MODE_POSITION,
-    MODE_CURRENT_POSITION, MODELS, MS_FOLLOWING_ERROR, MS_IN_POSITION, MS_PROFILE_ONGOING,
-    MS_PROFILE_SHIFT, Reg, Register, control_table, model_by_name)
+    BAUD_CODES,
+    BAUD_RATES,
+    DRIVE_REVERSE,
+    DRIVE_TIME_BASED,
+    DRIVE_TORQUE_ON_GOAL,
+    EEPROM_END,
+    HW_INPUT_VOLTAGE,
+    HW_OVERHEATING,
+    HW_OVERLOAD,
+    MODE_CURRENT_POSITION,
+    MODE_EXTENDED_POSITION,
+    MODE_POSITION,
+    MODELS,
+    MS_FOLLOWING_ERROR,
+    MS_IN_POSITION,
+    MS_PROFILE_ONGOING,
+    MS_PROFILE_SHIFT,
+    Reg,
+    Register,
+    control_table,
+    model_by_name,
+)
 from neck_driver.fake.instructions import ServoInstructions
 from neck_driver.fake.motion import (
-    TICKS_PER_REV, VELOCITY_UNIT, Joint, Trajectory, rad_to_ticks, time_profile, velocity_profile)
+    TICKS_PER_REV,
+    VELOCITY_UNIT,
+    Joint,
+    Trajectory,
+    rad_to_ticks,
+    time_profile,
+    velocity_profile,
+)
 
 _POSITION_MODES = (MODE_POSITION, MODE_EXTENDED_POSITION, MODE_CURRENT_POSITION)
 _EXTENDED_RANGE = 1_048_575
@@ -79,7 +103,7 @@ def _locked(method):
     return wrapper
 
 
-@lru_cache(maxsize=None)
+@functools.cache
 def _layout(model_number: int) -> tuple[int, tuple[Register | None, ...]]:
     """(table end, owner register of every byte address) for a model."""
     table = control_table(model_number)

@@ -5,8 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from attention.clients import (CLIENTS, TABLE_POINTS, AttentionClient, PersonClient, TableClient,
-                               make_clients, register_client)
+from attention.clients import (
+    CLIENTS,
+    TABLE_POINTS,
+    AttentionClient,
+    PersonClient,
+    TableClient,
+    make_clients,
+    register_client,
+)
 from attention.points import AttentionPoint, PointSink
 from attention.store import PointStore
 from kg import Graph

@@ -5,10 +5,10 @@ points aimed ahead, unreachable points never credited, and its exact camera test
 from __future__ import annotations
 
 import copy
-import tomllib
 
 import numpy as np
 import pytest
+import tomllib
 
 from attention.kinematics import HeadModel
 from attention.policies import make_policy, policy_names

@@ -6,10 +6,10 @@ from __future__ import annotations
 
 import itertools
 import json
-import tomllib
 
 import numpy as np
 import pytest
+import tomllib
 
 from attention.bounds import phase_bound, scene_lower_bound, scene_phases
 from attention.kinematics import HeadModel

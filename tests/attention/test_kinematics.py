@@ -6,10 +6,10 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from attention.kinematics import (NOT_FINITE, PAN_LIMIT, REACHABLE, TILT_LIMIT, TOO_CLOSE,
-                                  HeadModel)
+from attention.kinematics import NOT_FINITE, PAN_LIMIT, REACHABLE, TILT_LIMIT, TOO_CLOSE, HeadModel
 from attention.movetime import MoveTimeModel, joint_time
 from neck_driver import profile
 from neck_driver.config import default_config

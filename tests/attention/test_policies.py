@@ -7,8 +7,17 @@ import pytest
 
 from attention.kinematics import HeadModel
 from attention.movetime import MoveTimeModel
-from attention.policies import (POLICIES, Context, Decision, HeadState, Policy, PointView,
-                                make_policy, policy_names, register)
+from attention.policies import (
+    POLICIES,
+    Context,
+    Decision,
+    HeadState,
+    PointView,
+    Policy,
+    make_policy,
+    policy_names,
+    register,
+)
 from attention.policies.scan import scan_columns
 
 HEAD = HeadModel()

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import copy
 import math
-import tomllib
 
 import pytest
 import tomli_w
+import tomllib
 
+from attention.clients import TABLE_POINTS
 from attention.kinematics import HeadModel
 from attention.scenario import ScenarioError, bundled_scenarios, load_scenario, parse_scenario
-from attention.clients import TABLE_POINTS
 from neck_driver.errors import ConfigError
 
 BASE = {
@@ -194,7 +194,7 @@ def test_a_vector_error_names_its_components():
 
 
 def test_a_head_error_names_its_key_once(tmp_path):
-    from neck_driver.config import default_config, save_config
+    from neck_driver.config import default_config
 
     d = copy.deepcopy(BASE)
     d["head"] = default_config().to_dict()

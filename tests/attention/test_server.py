@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from attention.points import make_points
 from attention.scenario import parse_scenario
@@ -179,7 +180,7 @@ def test_server_waits_the_profile_time_checks_arrival_and_dwells():
         assert arr > t0
         assert 1.0 - 1e-9 <= t1 - arr <= 1.0 + 0.05
     # The credited target is the one commanded, when the head is there.
-    for (t, d), (_, arr, pan, tilt) in zip(log.fixations, arrivals):
+    for (_t, d), (_, _arr, pan, tilt) in zip(log.fixations, arrivals):
         assert (d.pan, d.tilt) == (pan, tilt)
     assert [pid for _, pid, how in log.attends if how == "target"][:2] == ["object.a.0", "object.b.0"]
 

@@ -27,7 +27,7 @@ from attention.scenario import parse_scenario
 from attention.server import ServerListener
 from kg import Graph
 from neck_driver.clock import SimClock
-from neck_driver.control_table import HW_OVERHEATING, HW_OVERLOAD, HW_INPUT_VOLTAGE
+from neck_driver.control_table import HW_INPUT_VOLTAGE, HW_OVERHEATING, HW_OVERLOAD
 from neck_driver.errors import CorruptPacket, HardwareAlert, PortError, ServoTimeout
 from neck_driver.fake import EmulatedServo, FakeBus, register_bus, unregister_bus
 from neck_driver.neck import Neck

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import pytest
 
@@ -36,8 +36,8 @@ class Person(Unattended):
     ``on_readout`` at every live value and ``on_question`` before answering."""
 
     def __init__(self, answers: dict[str, bool] | None = None, answer: bool = True, *,
-                 on_readout: Callable[["Person", dict], None] | None = None,
-                 on_question: Callable[["Person", str], None] | None = None,
+                 on_readout: Callable[[Person, dict], None] | None = None,
+                 on_question: Callable[[Person, str], None] | None = None,
                  stop_after: int = 0):
         super().__init__(answer)
         self.answers = answers or {}

@@ -5,8 +5,13 @@ from __future__ import annotations
 import pytest
 
 from calibration.errors import Aborted, CalibrationError
-from calibration.setup import (FASTEST_FIRST, count_answers, find_servos, plan_assignment,
-                               setup_servos)
+from calibration.setup import (
+    FASTEST_FIRST,
+    count_answers,
+    find_servos,
+    plan_assignment,
+    setup_servos,
+)
 from neck_driver.control_table import BAUD_CODES, Reg
 from neck_driver.errors import LimitError, ModelMismatch
 from neck_driver.fake import EmulatedServo

@@ -31,7 +31,7 @@ V, A = velocity_cap_units(2.0), acceleration_cap_units(8.0)   # the demo head's 
 def test_timing_matches_the_emulators_profile(head, clock):
     fb, bus, _ = head()
     result = measure_timing(bus, default_config(), Person(), clock, poll_s=0.005)
-    for name, t in result.joints.items():
+    for _name, t in result.joints.items():
         assert len(t.moves) >= 6
         for m in t.moves:
             d = round(m.distance * 4096 / (2 * math.pi))

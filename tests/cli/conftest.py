@@ -33,7 +33,7 @@ class ControlledEmulator:
         self._buf = b""
         self.path: str | None = None
 
-    def start(self, timeout: float = 30.0) -> "ControlledEmulator":
+    def start(self, timeout: float = 30.0) -> ControlledEmulator:
         self.path = self.readline(timeout)
         assert self.path.startswith("/dev/"), self.path
         return self

@@ -39,7 +39,7 @@ def test_demo_writes_its_table_figures_and_json(tmp_path, capsys):
     assert keys <= set(results)
     assert results["duration_s"] == 12.0 and sorted(results["figures"]) == sorted(figures)
     assert list(results["scenes"]) == list(SCENES)
-    for scene, entry in results["scenes"].items():
+    for _scene, entry in results["scenes"].items():
         assert list(entry["policies"]) == list(POLICIES)
         assert entry["lower_bound_s"] > 0 and entry["lower_bound"]["phases"]
         for policy, run in entry["policies"].items():

@@ -7,9 +7,9 @@ import json
 import os
 import subprocess
 import sys
-import tomllib
 
 import pytest
+import tomllib
 
 from neck_cli.main import main
 from neck_driver import protocol as p

@@ -37,6 +37,7 @@ def test_a_reader_that_closes_stdout_early_ends_the_command_quietly_with_141():
 
 def test_a_broken_pipe_that_is_not_stdouts_is_an_error_not_a_quiet_141(capsys, monkeypatch):
     import errno
+
     from neck_cli import driver_cmds
 
     def write_to_a_closed_fifo(args):

@@ -31,7 +31,7 @@ def test_kg_imports_only_stdlib_numpy_and_tomli_w():
 
 
 def test_importing_kg_loads_no_other_package():
-    code = "import sys, kg; print(','.join(m for m in sys.modules if m.split('.')[0] in %r))" % (FORBIDDEN,)
+    code = f"import sys, kg; print(','.join(m for m in sys.modules if m.split('.')[0] in {FORBIDDEN!r}))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          cwd=KG.parent)
     assert out.stdout.strip() == ""

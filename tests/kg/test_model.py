@@ -47,7 +47,7 @@ def test_edge_validates_kind_and_content():
     with pytest.raises(kg.InvalidValue):
         kg.Edge("a", "b", kg.TEXT, "")
     with pytest.raises(kg.InvalidValue):
-        kg.Edge("a", "b", kg.TEXT, "x").pose
+        _ = kg.Edge("a", "b", kg.TEXT, "x").pose
 
 
 def test_edge_to_dict_layout():

@@ -45,7 +45,7 @@ class Model:
         self.text: set[tuple[str, str, str]] = set()
         self.tf: dict[tuple[str, str], tuple[float, ...]] = {}
 
-    def copy(self) -> "Model":
+    def copy(self) -> Model:
         m = Model()
         m.nodes, m.text, m.tf = dict(self.nodes), set(self.text), dict(self.tf)
         return m

@@ -9,8 +9,7 @@ import pytest
 from neck_driver import protocol as p
 from neck_driver.bus import DynamixelBus
 from neck_driver.control_table import HW_OVERLOAD, Reg
-from neck_driver.errors import (HardwareAlert, LimitError, ServoError,
-                                ServoTimeout)
+from neck_driver.errors import HardwareAlert, LimitError, ServoError, ServoTimeout
 
 
 @pytest.fixture

@@ -11,8 +11,15 @@ import pytest
 from neck_driver import protocol as p
 from neck_driver.config import default_config
 from neck_driver.control_table import DRIVE_TIME_BASED, HW_OVERLOAD, MODE_POSITION, Reg
-from neck_driver.errors import (HardwareAlert, LimitError, ModelMismatch, NeckError,
-                                OutsideLimits, ServoError, ServoTimeout)
+from neck_driver.errors import (
+    HardwareAlert,
+    LimitError,
+    ModelMismatch,
+    NeckError,
+    OutsideLimits,
+    ServoError,
+    ServoTimeout,
+)
 from neck_driver.neck import Neck
 from neck_driver.units import RAD_PER_TICK
 
@@ -485,8 +492,8 @@ def test_apply_leaves_a_joint_limp_when_its_new_frame_puts_it_outside_its_limits
     # Extended Position mode with a Homing Offset of -1500: in single-turn Position mode the
     # offset does not take effect, so pan at physical 3400 (reads 1900) is then outside
     # [810, 3286]. The pre-check cannot know the new frame; the read after the write does.
-    from neck_driver.fake import EmulatedServo
     from neck_driver.control_table import MODE_EXTENDED_POSITION
+    from neck_driver.fake import EmulatedServo
     pan = EmulatedServo(1, position=3400, registers={
         Reg.OPERATING_MODE: MODE_EXTENDED_POSITION, Reg.HOMING_OFFSET: -1500})
     url, fake, clock = emulated([pan, EmulatedServo(2)])
@@ -507,8 +514,8 @@ def test_apply_leaves_a_joint_limp_when_its_new_frame_puts_it_outside_its_limits
 
 
 def test_torque_on_arrival_covers_a_torque_on_joint_its_hold_brings_back(emulated):
-    from neck_driver.fake import EmulatedServo
     from neck_driver.clock import SimClock
+    from neck_driver.fake import EmulatedServo
     clock = SimClock()
     pan = EmulatedServo(1, position=3900, clock=clock)    # torque on, far past max 3286
     tilt = EmulatedServo(2, position=2460, clock=clock)   # torque off, past max 2439

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import itertools
 import os
+from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Iterator
 
 from neck_driver.clock import SimClock
 from neck_driver.config import HeadConfig, default_config

@@ -18,11 +18,12 @@ import random
 import threading
 import time
 
+from wire import check_history
+
 import kg
 from attention import AttentionSystem
 from kg import Graph
 from neck_driver.neck import Neck
-from wire import check_history
 
 WRITERS = 8
 STEPS = 120
@@ -142,7 +143,7 @@ def test_the_attention_system_started_and_stopped_repeatedly_while_the_graph_cha
             t.start()
         try:
             system = AttentionSystem(graph, neck)
-            for cycle in range(25):
+            for _cycle in range(25):
                 system.start()
                 time.sleep(rng.uniform(0.0, 0.02))
                 summary = system.stop()

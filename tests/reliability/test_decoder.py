@@ -25,11 +25,11 @@ from __future__ import annotations
 import threading
 import time
 
+import heads
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import heads
 from neck_driver import protocol as p
 from neck_driver.bus import DynamixelBus, ServoInfo
 from neck_driver.clock import RealClock
@@ -162,7 +162,7 @@ def _check_result(op, result, streams):
     joined = b"".join(streams)
     if op == "fast_sync_read":
         # One status from 0xFE with every slot; its CRC covers them all.
-        packets = [s for s in well_formed(joined, p.BROADCAST_ID) 
+        packets = [s for s in well_formed(joined, p.BROADCAST_ID)
                    if len(s.params) == 2 * (4 + 4) - 3]
         slots = {(sl.id, sl.data) for s in packets for sl in p.parse_fast_sync_reply(s, 4)}
         # A failed fast read falls back to a plain Sync Read (ordinary statuses).

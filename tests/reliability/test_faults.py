@@ -26,8 +26,8 @@ import logging
 import math
 
 import pytest
-
 import trials
+
 from attention.faults import AlertStop, FaultPolicy
 from attention.server import ServerListener
 from neck_driver.control_table import HW_INPUT_VOLTAGE, HW_OVERLOAD, Reg

@@ -22,15 +22,15 @@ import os
 import random
 import signal
 import time
-import tomllib
 from pathlib import Path
 
 import pytest
+import strategies as sts
 import tomli_w
+import tomllib
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-import strategies as sts
 from attention.scenario import ScenarioError, bundled_scenarios, load_scenario
 from neck_driver.config import HeadConfig, default_config, dumps_config, load_config, save_config
 from neck_driver.errors import ConfigError

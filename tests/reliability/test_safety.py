@@ -21,17 +21,17 @@ import io
 import math
 from unittest import mock
 
+import heads
 import pytest
+import strategies as sts
 from hypothesis import HealthCheck, given, note, settings
 from hypothesis import strategies as st
+from wire import WireChecker, check_history
 
-import heads
-import strategies as sts
 from neck_driver.control_table import HW_INPUT_VOLTAGE, HW_OVERHEATING, HW_OVERLOAD, Reg
 from neck_driver.errors import LimitError, NeckError
 from neck_driver.fake import ServoFault
 from neck_driver.neck import Neck
-from wire import WireChecker, check_history
 
 SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                       HealthCheck.data_too_large])

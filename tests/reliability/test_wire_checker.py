@@ -12,6 +12,7 @@ import dataclasses
 import struct
 
 import pytest
+from wire import WireChecker, check_history
 
 from neck_driver import protocol as p
 from neck_driver.bus import DynamixelBus
@@ -19,7 +20,6 @@ from neck_driver.config import default_config
 from neck_driver.control_table import DRIVE_TIME_BASED, DRIVE_TORQUE_ON_GOAL, Reg
 from neck_driver.errors import ServoError
 from neck_driver.neck import Neck
-from wire import WireChecker, check_history
 
 MOVE = struct.Struct("<IIi")
 

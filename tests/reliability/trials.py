@@ -26,16 +26,17 @@ import math
 import random
 import resource
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
+from wire import WireChecker, check_history
 
 from attention.scenario import bundled_scenarios, load_scenario
 from attention.server import ServerListener
 from attention.simulate import Simulation
 from neck_driver.control_table import Reg
-from wire import WireChecker, check_history
 
 
 class LineFaults:

@@ -38,13 +38,20 @@ are counted in ``counts["unchecked_time_goals"]``.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Callable, Iterable, NamedTuple
+from typing import NamedTuple
 
 from neck_driver import protocol as p
 from neck_driver.config import HeadConfig
-from neck_driver.control_table import (DRIVE_TIME_BASED, DRIVE_TORQUE_ON_GOAL, EEPROM_END,
-                                       MODE_POSITION, Reg, control_table)
+from neck_driver.control_table import (
+    DRIVE_TIME_BASED,
+    DRIVE_TORQUE_ON_GOAL,
+    EEPROM_END,
+    MODE_POSITION,
+    Reg,
+    control_table,
+)
 from neck_driver.units import RAD_PER_TICK, acceleration_cap_units, velocity_cap_units
 
 # Registers the rules look at (same addresses on every X-series model).
@@ -116,7 +123,7 @@ class WireChecker:
     # -- setting up -----------------------------------------------------------------------
 
     @classmethod
-    def for_bus(cls, bus, config: HeadConfig, **kwargs) -> "WireChecker":
+    def for_bus(cls, bus, config: HeadConfig, **kwargs) -> WireChecker:
         """A checker whose starting point is the present state of ``bus``'s servos."""
         checker = cls(config, **kwargs)
         with bus.lock:

@@ -8,8 +8,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from attention.planning import (BoxFovea, CoveragePlanner, ProfileMetric, as_limits,
-                                held_karp, held_karp_path, lower_bound)
+from attention.planning import (
+    BoxFovea,
+    CoveragePlanner,
+    ProfileMetric,
+    as_limits,
+    held_karp,
+    held_karp_path,
+    lower_bound,
+)
 from attention.planning.bound import max_independent_set, mst_cost, one_tree_bound
 from attention.planning.fixations import clique_candidates
 from attention.planning.fovea import pose_boxes

@@ -62,7 +62,7 @@ def test_every_maximal_clique_is_a_candidate():
         hi = lo + rng.uniform(0.1, 0.6, (n, 2))
         member, centres = clique_candidates(lo, hi)
         # brute force: subsets with a common point (Helly: pairwise overlap suffices)
-        def common(sub):
+        def common(sub, lo=lo, hi=hi):
             return np.all(lo[list(sub)].max(0) <= hi[list(sub)].min(0))
         cliques = [frozenset(s) for r in range(1, n + 1)
                    for s in itertools.combinations(range(n), r) if common(s)]

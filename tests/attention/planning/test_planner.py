@@ -129,7 +129,7 @@ def test_moving_points_stay_or_move_to_another_fixation():
     t3[1] = [-t3[1, 0], t3[1, 1]]             # far away: re-placed, still covered once
     plan = planner.update(ids, t3)
     check_plan(plan, ids, t3)
-    for step in range(40):                     # a point walking steadily across the scene
+    for _step in range(40):                     # a point walking steadily across the scene
         t3[2] += [0.05, 0.0]
         t3[2, 0] = np.clip(t3[2, 0], -1.55, 1.55)
         plan = planner.update(ids, t3)

@@ -6,8 +6,14 @@ import numpy as np
 import pytest
 
 from attention.planning import ProfileMetric, cycle_cost, held_karp, held_karp_path, solve_tour
-from attention.planning.tour import (cheapest_insertion, improve, nearest_neighbour,
-                                     or_opt_move, orient_like, two_opt_move)
+from attention.planning.tour import (
+    cheapest_insertion,
+    improve,
+    nearest_neighbour,
+    or_opt_move,
+    orient_like,
+    two_opt_move,
+)
 
 M = ProfileMetric(2.0, 8.0, 1.5, 6.0, excess=0.05)
 

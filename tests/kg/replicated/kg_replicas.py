@@ -119,7 +119,7 @@ class Relay:
         while not self._stop.is_set():
             try:
                 client, _ = server.accept()
-            except (socket.timeout, OSError):
+            except (TimeoutError, OSError):
                 continue
             try:
                 upstream = socket.create_connection(("127.0.0.1", self.target))

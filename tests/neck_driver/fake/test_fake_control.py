@@ -11,11 +11,26 @@ import pytest
 from neck_driver import protocol as p
 from neck_driver.clock import SimClock
 from neck_driver.control_table import (
-    HW_ELECTRICAL_SHOCK, HW_INPUT_VOLTAGE, HW_MOTOR_ENCODER, HW_OVERHEATING, HW_OVERLOAD, Reg)
+    HW_ELECTRICAL_SHOCK,
+    HW_INPUT_VOLTAGE,
+    HW_MOTOR_ENCODER,
+    HW_OVERHEATING,
+    HW_OVERLOAD,
+    Reg,
+)
 from neck_driver.fake import EmulatedServo, FakeBus, Faults
 from neck_driver.fake.control import (
-    ALERTS, FAULT_KNOBS, USAGE, Command, ControlError, apply, command_table, parse,
-    respond, status)
+    ALERTS,
+    FAULT_KNOBS,
+    USAGE,
+    Command,
+    ControlError,
+    apply,
+    command_table,
+    parse,
+    respond,
+    status,
+)
 
 
 @pytest.fixture

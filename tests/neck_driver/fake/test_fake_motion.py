@@ -9,7 +9,11 @@ import pytest
 from dynamixel_sdk import COMM_SUCCESS
 
 from neck_driver.control_table import (
-    HW_OVERLOAD, MS_FOLLOWING_ERROR, MS_IN_POSITION, MS_PROFILE_ONGOING)
+    HW_OVERLOAD,
+    MS_FOLLOWING_ERROR,
+    MS_IN_POSITION,
+    MS_PROFILE_ONGOING,
+)
 from neck_driver.fake import EmulatedServo, ServoFault, profile_time
 from neck_driver.fake.motion import Joint, Profile, plan
 
@@ -83,7 +87,7 @@ def test_time_based_profile_arrives_after_profile_velocity_ms(dxl, clock, d, t3,
 
 def test_two_axes_with_the_same_time_based_t3_arrive_together(dxl, clock):
     bus, port, ph = dxl
-    for sid, goal in ((1, 3000), (2, 1900)):
+    for sid, _goal in ((1, 3000), (2, 1900)):
         ph.write1ByteTxRx(port, sid, DRIVE_MODE, 4)
         ph.write1ByteTxRx(port, sid, TORQUE, 1)
         ph.write4ByteTxRx(port, sid, PROFILE_ACC, 200)

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import math
 
-from hypothesis import example, given, settings, strategies as st
+from hypothesis import example, given, settings
+from hypothesis import strategies as st
 
 from neck_driver import protocol as p
 from neck_driver.clock import SimClock

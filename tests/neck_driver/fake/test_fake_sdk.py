@@ -3,8 +3,14 @@
 from __future__ import annotations
 
 from dynamixel_sdk import (
-    COMM_RX_CORRUPT, COMM_RX_TIMEOUT, COMM_SUCCESS, GroupBulkRead, GroupBulkWrite,
-    GroupSyncRead, GroupSyncWrite)
+    COMM_RX_CORRUPT,
+    COMM_RX_TIMEOUT,
+    COMM_SUCCESS,
+    GroupBulkRead,
+    GroupBulkWrite,
+    GroupSyncRead,
+    GroupSyncWrite,
+)
 
 from neck_driver import protocol as p
 from neck_driver.control_table import Reg
