@@ -11,44 +11,41 @@ work, write FILE back when it returns. It does not own the command line
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 
 from neck_cli.calibrate_summary import wrote_line
 from neck_cli.calibrate_terminal import TerminalInteraction
 from neck_cli.common import clock_for, need_port
-
-EXIT_OK, EXIT_FAIL, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+from neck_cli.exits import EXIT_OK, EXIT_USAGE, guard
 
 
 def err(step: str, message: str) -> None:
     print(f"neck calibrate{' ' + step if step else ''}: {message}", file=sys.stderr)
 
 
-def guarded(step: str, body) -> int:
-    """Run ``body()`` turning the stack's errors into messages and exit codes."""
+def guarded(step: str, body: Callable[[], int]) -> int:
+    """``body()`` under the command line's guard, in a calibration step's words: "no" and
+    Ctrl-C say the file was not changed; a bad input is reported as it is, a failure with
+    its type and notes."""
     from calibration import Aborted
-    from neck_driver.errors import ConfigError, LimitError, NeckError, OutsideLimits
+    from neck_driver.errors import ConfigError, LimitError
 
-    try:
-        return body()
-    except KeyboardInterrupt:
+    def report(e: BaseException, code: int) -> None:
+        if isinstance(e, Aborted):
+            err(step, f"aborted: {e}; the file was not changed")
+        elif isinstance(e, (ConfigError, LimitError)):
+            err(step, str(e))
+        else:
+            err(step, f"{type(e).__name__}: {e}")
+            for note in getattr(e, "__notes__", ()):
+                err(step, note)
+
+    def interrupted() -> None:
         print(file=sys.stderr)
         err(step, "interrupted: the servos were restored (torque as it was found) and the "
                   "file was not changed")
-        return EXIT_INTERRUPTED
-    except Aborted as e:
-        err(step, f"aborted: {e}; the file was not changed")
-        return EXIT_FAIL
-    except OutsideLimits as e:  # the head's state (a joint outside its range), not usage
-        err(step, str(e))
-        return EXIT_FAIL
-    except (ConfigError, LimitError) as e:
-        err(step, str(e))
-        return EXIT_USAGE
-    except NeckError as e:
-        err(step, f"{type(e).__name__}: {e}")
-        for note in getattr(e, "__notes__", ()):
-            err(step, note)
-        return EXIT_FAIL
+
+    return guard(body, report, interrupted)
 
 
 def open_bus(url: str, cfg):

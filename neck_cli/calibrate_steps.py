@@ -11,17 +11,10 @@ messages, loading and writing FILE (``calibrate_session``) - the wording of the 
 from __future__ import annotations
 
 from neck_cli import calibrate_summary as say
-from neck_cli.calibrate_session import (
-    EXIT_FAIL,
-    EXIT_OK,
-    EXIT_USAGE,
-    err,
-    guarded,
-    servos_into,
-    step_session,
-)
+from neck_cli.calibrate_session import err, guarded, servos_into, step_session
 from neck_cli.calibrate_terminal import TerminalInteraction
 from neck_cli.common import clock_for, need_port
+from neck_cli.exits import EXIT_FAIL, EXIT_OK, EXIT_USAGE
 
 STEPS = ("setup", "zero", "direction", "range", "timing", "verify")
 

@@ -28,7 +28,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+from neck_cli.exits import EXIT_FAIL, EXIT_OK, EXIT_USAGE
+
 QUICK_S = 12.0
 
 _SCENE_LABEL = {

@@ -38,7 +38,8 @@ import math
 from neck_cli.common import add_port_option, baud_arg, connect_neck, need_port
 from neck_cli.driver_config import cmd_config
 from neck_cli.driver_doctor import cmd_doctor
-from neck_cli.driver_session import EXIT_FAIL, EXIT_OK, err, guard, head_config
+from neck_cli.driver_session import err, head_config
+from neck_cli.exits import EXIT_FAIL, EXIT_OK
 
 
 def _add_config(p: argparse.ArgumentParser) -> None:
@@ -140,28 +141,24 @@ def _state_lines(st) -> list[str]:
 
 def cmd_scan(args) -> int:
     url = need_port(args)
-
-    def body() -> int:
-        from neck_driver.bus import DynamixelBus
-        with DynamixelBus.open(url, baud=args.baud) as bus:
-            found = bus.scan_bauds() if args.all_bauds else bus.scan()
-        rows = [{"id": s.id, "model": s.model, "model_number": s.model_number,
-                 "firmware": s.firmware, "baud": s.baud} for s in found]
-        if args.json:
-            print(json.dumps(rows))
-        elif rows:
-            print(f"{'ID':>3}  {'MODEL':<12} {'NUMBER':>6}  {'FW':>3}  BAUD")
-            for r in rows:
-                print(f"{r['id']:>3}  {r['model']:<12} {r['model_number']:>6}  "
-                      f"{r['firmware']:>3}  {r['baud']}")
-        if not rows:
-            where = "at any baud rate" if args.all_bauds else f"at {args.baud} bps"
-            err("scan", f"no servo answered on {url} {where}; check power and cable"
-                 + ("" if args.all_bauds else ", or try --all-bauds"))
-            return EXIT_FAIL
-        return EXIT_OK
-
-    return guard("scan", body)
+    from neck_driver.bus import DynamixelBus
+    with DynamixelBus.open(url, baud=args.baud) as bus:
+        found = bus.scan_bauds() if args.all_bauds else bus.scan()
+    rows = [{"id": s.id, "model": s.model, "model_number": s.model_number,
+             "firmware": s.firmware, "baud": s.baud} for s in found]
+    if args.json:
+        print(json.dumps(rows))
+    elif rows:
+        print(f"{'ID':>3}  {'MODEL':<12} {'NUMBER':>6}  {'FW':>3}  BAUD")
+        for r in rows:
+            print(f"{r['id']:>3}  {r['model']:<12} {r['model_number']:>6}  "
+                  f"{r['firmware']:>3}  {r['baud']}")
+    if not rows:
+        where = "at any baud rate" if args.all_bauds else f"at {args.baud} bps"
+        err("scan", f"no servo answered on {url} {where}; check power and cable"
+             + ("" if args.all_bauds else ", or try --all-bauds"))
+        return EXIT_FAIL
+    return EXIT_OK
 
 
 # -- look ---------------------------------------------------------------------------------------
@@ -180,56 +177,48 @@ def _target(name: str, text: str, lo: float, hi: float) -> float:
 
 def cmd_look(args) -> int:
     url = need_port(args)
-
-    def body() -> int:
-        cfg = head_config(args)
-        # Validate both targets before the port is even opened: nothing moves on bad input.
-        pan = _target("pan", args.pan, cfg.pan.min, cfg.pan.max)
-        tilt = _target("tilt", args.tilt, cfg.tilt.min, cfg.tilt.max)
-        with connect_neck(url, cfg) as neck:
-            start = neck.clock.now()
-            arrival = neck.move_to(pan, tilt)
-            if args.wait:
-                st = neck.wait(timeout=arrival - start + 5.0)
-                if args.json:
-                    print(json.dumps(state_json(st)))
-                else:
-                    print("\n".join(_state_lines(st)))
-                if st.moving:
-                    err("look", "the head has not settled 5 s after its predicted arrival")
-                    return EXIT_FAIL
-                return EXIT_OK
+    cfg = head_config(args)
+    # Validate both targets before the port is even opened: nothing moves on bad input.
+    pan = _target("pan", args.pan, cfg.pan.min, cfg.pan.max)
+    tilt = _target("tilt", args.tilt, cfg.tilt.min, cfg.tilt.max)
+    with connect_neck(url, cfg) as neck:
+        start = neck.clock.now()
+        arrival = neck.move_to(pan, tilt)
+        if args.wait:
+            st = neck.wait(timeout=arrival - start + 5.0)
             if args.json:
-                print(json.dumps({"pan": pan, "tilt": tilt, "arrival_s": arrival - start}))
+                print(json.dumps(state_json(st)))
             else:
-                print(f"moving to pan {pan:+.3f} rad, tilt {tilt:+.3f} rad; "
-                      f"arrives in {arrival - start:.3f} s")
-        return EXIT_OK
-
-    return guard("look", body)
+                print("\n".join(_state_lines(st)))
+            if st.moving:
+                err("look", "the head has not settled 5 s after its predicted arrival")
+                return EXIT_FAIL
+            return EXIT_OK
+        if args.json:
+            print(json.dumps({"pan": pan, "tilt": tilt, "arrival_s": arrival - start}))
+        else:
+            print(f"moving to pan {pan:+.3f} rad, tilt {tilt:+.3f} rad; "
+                  f"arrives in {arrival - start:.3f} s")
+    return EXIT_OK
 
 
 # -- monitor ------------------------------------------------------------------------------------
 
 def cmd_monitor(args) -> int:
     url = need_port(args)
-
-    def body() -> int:
-        cfg = head_config(args)
-        with connect_neck(url, cfg, apply=False, torque=False) as neck:
-            try:
-                while True:
-                    st = neck.state()
-                    if args.json:
-                        print(json.dumps(state_json(st)), flush=True)
-                    else:
-                        print("\n".join(_state_lines(st)) + ("" if args.once else "\n"),
-                              flush=True)
-                    if args.once:
-                        return EXIT_OK
-                    neck.clock.sleep(0.1)
-            except KeyboardInterrupt:
-                return EXIT_OK
-
-    return guard("monitor", body)
+    cfg = head_config(args)
+    with connect_neck(url, cfg, apply=False, torque=False) as neck:
+        try:
+            while True:
+                st = neck.state()
+                if args.json:
+                    print(json.dumps(state_json(st)), flush=True)
+                else:
+                    print("\n".join(_state_lines(st)) + ("" if args.once else "\n"),
+                          flush=True)
+                if args.once:
+                    return EXIT_OK
+                neck.clock.sleep(0.1)
+        except KeyboardInterrupt:
+            return EXIT_OK
 

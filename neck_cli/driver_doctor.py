@@ -13,7 +13,8 @@ import os
 import shlex
 
 from neck_cli.common import need_port
-from neck_cli.driver_session import EXIT_FAIL, EXIT_OK, guard, head_config
+from neck_cli.driver_session import head_config
+from neck_cli.exits import EXIT_FAIL, EXIT_OK
 
 
 class _Report:
@@ -53,79 +54,75 @@ def _apply_fix(url: str, config: str | None) -> str:
 
 def cmd_doctor(args) -> int:
     url = need_port(args)
-
-    def body() -> int:
-        from neck_driver.bus import SDK_BAUDS, DynamixelBus
-        from neck_driver.errors import NeckError, PortError, ServoTimeout
-        cfg = head_config(args)
-        rep = _Report()
-        try:
-            bus = DynamixelBus.open(url, baud=cfg.bus.baud, latency_ms=cfg.bus.latency_ms,
-                                    retries=cfg.bus.retries)
-        except PortError as e:
-            rep.fail("port access", e.reason or "cannot open", str(e).split("fix: ")[-1])
-            return EXIT_FAIL
-        rep.ok("port access", f"{url} opened")
-        port = bus.port
-        if port.latency_source == "sysfs":
-            if port.latency_ms > 2:
-                dev = os.path.basename(os.path.realpath(url.replace("spy://", "")))
-                rep.fail("latency timer", f"the USB adapter holds replies {port.latency_ms:g} ms",
-                         f"echo 1 | sudo tee /sys/bus/usb-serial/devices/{dev}/latency_timer "
-                         "(or a udev rule: ATTR{latency_timer}=\"1\")")
-            else:
-                rep.ok("latency timer", f"{port.latency_ms:g} ms")
+    from neck_driver.bus import SDK_BAUDS, DynamixelBus
+    from neck_driver.errors import NeckError, PortError, ServoTimeout
+    cfg = head_config(args)
+    rep = _Report()
+    try:
+        bus = DynamixelBus.open(url, baud=cfg.bus.baud, latency_ms=cfg.bus.latency_ms,
+                                retries=cfg.bus.retries)
+    except PortError as e:
+        rep.fail("port access", e.reason or "cannot open", str(e).split("fix: ")[-1])
+        return EXIT_FAIL
+    rep.ok("port access", f"{url} opened")
+    port = bus.port
+    if port.latency_source == "sysfs":
+        if port.latency_ms > 2:
+            dev = os.path.basename(os.path.realpath(url.replace("spy://", "")))
+            rep.fail("latency timer", f"the USB adapter holds replies {port.latency_ms:g} ms",
+                     f"echo 1 | sudo tee /sys/bus/usb-serial/devices/{dev}/latency_timer "
+                     "(or a udev rule: ATTR{latency_timer}=\"1\")")
         else:
-            rep.ok("latency timer", f"none to read (not an FTDI ttyUSB); assuming "
-                                    f"[bus] latency_ms = {port.latency_ms:g}")
-        ids = {n: cfg.joint(n).id for n in ("pan", "tilt")}
-        try:
-            found = {s.id: s for s in bus.scan(ids.values())}
-            if len(found) < len(ids):
-                others = [b for b in SDK_BAUDS if b != cfg.bus.baud]
-                elsewhere = [s for s in bus.scan_bauds(others, ids.values()) if s.id not in found]
-                if elsewhere:
-                    rep.fail("baud", ", ".join(f"ID {s.id} answers at {s.baud} bps"
-                                               for s in elsewhere)
-                             + f"; the configuration says {cfg.bus.baud}",
-                             f"set [bus] baud in {args.config or 'your head file (--config)'}"
-                             f", or move the servos to {cfg.bus.baud} bps: `"
-                             + _command("neck", "calibrate", "setup", "--port", url,
-                                        "--pan-id", str(ids["pan"]),
-                                        "--tilt-id", str(ids["tilt"]),
-                                        "--baud", str(cfg.bus.baud)) + "`")
-                else:
-                    rep.fail("baud", f"no servo of IDs {sorted(ids.values())} answers at any "
-                                     f"baud rate", "check power (the LED blinks at power-on), "
-                                                   "the cable and the adapter")
+            rep.ok("latency timer", f"{port.latency_ms:g} ms")
+    else:
+        rep.ok("latency timer", f"none to read (not an FTDI ttyUSB); assuming "
+                                f"[bus] latency_ms = {port.latency_ms:g}")
+    ids = {n: cfg.joint(n).id for n in ("pan", "tilt")}
+    try:
+        found = {s.id: s for s in bus.scan(ids.values())}
+        if len(found) < len(ids):
+            others = [b for b in SDK_BAUDS if b != cfg.bus.baud]
+            elsewhere = [s for s in bus.scan_bauds(others, ids.values()) if s.id not in found]
+            if elsewhere:
+                rep.fail("baud", ", ".join(f"ID {s.id} answers at {s.baud} bps"
+                                           for s in elsewhere)
+                         + f"; the configuration says {cfg.bus.baud}",
+                         f"set [bus] baud in {args.config or 'your head file (--config)'}"
+                         f", or move the servos to {cfg.bus.baud} bps: `"
+                         + _command("neck", "calibrate", "setup", "--port", url,
+                                    "--pan-id", str(ids["pan"]),
+                                    "--tilt-id", str(ids["tilt"]),
+                                    "--baud", str(cfg.bus.baud)) + "`")
             else:
-                rep.ok("baud", f"both servos answer at {cfg.bus.baud} bps")
-            for name, sid in ids.items():
-                j = cfg.joint(name)
-                s = found.get(sid)
-                if s is None:
-                    rep.fail(f"{name} servo", f"ID {sid} does not answer at {cfg.bus.baud} bps",
-                             "check its cable and ID: `"
-                             + _command("neck", "scan", "--port", url, "--all-bauds") + "`")
-                elif s.model_number != j.model_number:
-                    rep.fail(f"{name} servo", f"ID {sid} is a {s.model}, the configuration "
-                                              f"says {j.model}",
-                             f"fix [{name}] model in {args.config or 'your head file (--config)'}"
-                             ", or the ID assignment")
-                else:
-                    rep.ok(f"{name} servo", f"ID {sid} {s.model}, firmware {s.firmware}")
-            if not rep.failed:
-                _doctor_servos(bus, cfg, rep, args.strict, _apply_fix(url, args.config))
-        except ServoTimeout as e:
-            rep.fail("bus", str(e), "check the cable, power and baud rate")
-        except NeckError as e:
-            rep.fail("bus", str(e), "see the message")
-        finally:
-            bus.close()
-        print("all checks passed" if not rep.failed else f"{rep.failed} check(s) failed")
-        return EXIT_OK if not rep.failed else EXIT_FAIL
-
-    return guard("doctor", body)
+                rep.fail("baud", f"no servo of IDs {sorted(ids.values())} answers at any "
+                                 f"baud rate", "check power (the LED blinks at power-on), "
+                                               "the cable and the adapter")
+        else:
+            rep.ok("baud", f"both servos answer at {cfg.bus.baud} bps")
+        for name, sid in ids.items():
+            j = cfg.joint(name)
+            s = found.get(sid)
+            if s is None:
+                rep.fail(f"{name} servo", f"ID {sid} does not answer at {cfg.bus.baud} bps",
+                         "check its cable and ID: `"
+                         + _command("neck", "scan", "--port", url, "--all-bauds") + "`")
+            elif s.model_number != j.model_number:
+                rep.fail(f"{name} servo", f"ID {sid} is a {s.model}, the configuration "
+                                          f"says {j.model}",
+                         f"fix [{name}] model in {args.config or 'your head file (--config)'}"
+                         ", or the ID assignment")
+            else:
+                rep.ok(f"{name} servo", f"ID {sid} {s.model}, firmware {s.firmware}")
+        if not rep.failed:
+            _doctor_servos(bus, cfg, rep, args.strict, _apply_fix(url, args.config))
+    except ServoTimeout as e:
+        rep.fail("bus", str(e), "check the cable, power and baud rate")
+    except NeckError as e:
+        rep.fail("bus", str(e), "see the message")
+    finally:
+        bus.close()
+    print("all checks passed" if not rep.failed else f"{rep.failed} check(s) failed")
+    return EXIT_OK if not rep.failed else EXIT_FAIL
 
 
 def _doctor_servos(bus, cfg, rep: _Report, strict: bool, apply_fix: str) -> None:

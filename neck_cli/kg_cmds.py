@@ -43,9 +43,7 @@ import sys
 import threading
 
 from neck_cli.common import number_arg
-
-EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
-
+from neck_cli.exits import EXIT_FAIL, EXIT_OK, EXIT_USAGE
 
 _seconds = number_arg(float, lambda v: v > 0, "{value} must be > 0 s",
                       not_number="is not a number of seconds")

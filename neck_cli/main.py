@@ -24,8 +24,7 @@ import os
 import select
 import sys
 
-EXIT_FAIL = 1
-EXIT_BROKEN_PIPE = 141   # 128 + SIGPIPE
+from neck_cli.exits import EXIT_BROKEN_PIPE, EXIT_FAIL, EXIT_USAGE, guard
 
 # Each module defines register(subparsers) which adds its subcommand(s) and sets
 # ``func`` (a callable taking the parsed args and returning an exit code).
@@ -74,12 +73,13 @@ def _main(argv: list[str] | None) -> int:
         _command_parser(parser, args).error(f"unrecognized arguments: {' '.join(unknown)}")
     if not getattr(args, "func", None):
         parser.print_help()
-        return 2
-    try:
-        return int(args.func(args) or 0)
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+        return EXIT_USAGE
+
+    def report(exc: BaseException, code: int) -> None:
+        print(f"neck {args.command}: {exc}", file=sys.stderr)
+
+    return guard(lambda: int(args.func(args) or 0), report,
+                 lambda: print("interrupted", file=sys.stderr))
 
 
 def _command_parser(parser: argparse.ArgumentParser,

@@ -64,7 +64,8 @@ import signal
 import sys
 import threading
 
-EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+from neck_cli.exits import EXIT_FAIL, EXIT_OK, EXIT_USAGE, guard
+
 PLAIN_EVERY_S = 10.0     # status lines when stderr is not a terminal
 REFRESH_S = 0.2          # the live status line
 
@@ -208,7 +209,7 @@ def format_run(s: dict, port: str) -> str:
 def cmd_run(args: argparse.Namespace) -> int:
     from attention.scenario import ScenarioError, load_scenario, scenario_path
     from neck_cli.common import connect_neck
-    from neck_driver.errors import ConfigError, LimitError, NeckError, OutsideLimits
+    from neck_driver.errors import ConfigError
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         _err(f"--duration must be a positive number of seconds, got {args.duration}")
@@ -244,23 +245,25 @@ def cmd_run(args: argparse.Namespace) -> int:
         shared = _open_shared(args)
     except _Exit as exc:
         return exc.code
-    try:
-        try:
-            neck = connect_neck(args.port, cfg)
-        except OutsideLimits as exc:  # the head's state, not the command line
-            _err(f"cannot connect to the head on {args.port}: {exc}")
-            return EXIT_FAIL
-        except (ConfigError, LimitError) as exc:
-            _err(str(exc))
-            return EXIT_USAGE
-        except NeckError as exc:
-            _err(f"cannot connect to the head on {args.port}: {exc}")
-            return EXIT_FAIL
+    connected = []
+
+    def body() -> int:
+        neck = connect_neck(args.port, cfg)
+        connected.append(neck)
         try:
             graph, kg_info = _graph(args, scenario, shared)
             return _run(args, scenario, cfg, neck, duration, graph, kg_info)
         finally:
             neck.close()
+
+    def report(exc: BaseException, code: int) -> None:
+        if code == EXIT_USAGE or connected:
+            _err(str(exc))
+        else:
+            _err(f"cannot connect to the head on {args.port}: {exc}")
+
+    try:
+        return guard(body, report)
     finally:
         if shared is not None:
             shared.close()

@@ -51,6 +51,8 @@ def decode_hardware_error(flags: int) -> tuple[str, ...]:
 class NeckError(Exception):
     """Base of every error raised by the neck stack."""
 
+    exit_code = 1  # the ``neck`` command's exit status for it: a runtime failure
+
     def __init__(self, message: str = "", *, servo_id: int | None = None):
         super().__init__(message)
         self.servo_id = servo_id
@@ -103,6 +105,8 @@ class HardwareAlert(NeckError):
 class LimitError(NeckError, ValueError):
     """A target or a setting lies outside the allowed range; nothing was sent."""
 
+    exit_code = 2  # bad input
+
     def __init__(self, message: str = "", *, servo_id: int | None = None, joint: str | None = None,
                  value: float | None = None, allowed: tuple[float, float] | None = None):
         super().__init__(message, servo_id=servo_id)
@@ -123,6 +127,8 @@ class OutsideLimits(LimitError):
     Not the caller's input but the head's state: move the joint into the range (with the
     limits it has now) or by hand with torque off, then retry.
     """
+
+    exit_code = 1  # the head's state, not the caller's input
 
     def __init__(self, message: str = "", *, servo_id: int | None = None, joint: str | None = None,
                  value: float | None = None, allowed: tuple[float, float] | None = None,
@@ -148,6 +154,8 @@ class ConfigError(NeckError, ValueError):
     ``key`` is the dotted path of the offending entry, e.g. ``pan.max_velocity`` or
     ``events[3].at``; ``path`` the file, when there is one.
     """
+
+    exit_code = 2  # bad input
 
     def __init__(self, message: str = "", *, key: str | None = None, path: str | None = None):
         super().__init__(message)
