@@ -41,7 +41,6 @@ from .servo_io import ServoIO
 
 STEP = "setup"
 FASTEST_FIRST = tuple(sorted(SDK_BAUDS, reverse=True))
-PING_STATUS_BYTES = 14
 FIND_ATTEMPTS = 3           # "connect only one servo" retries before giving up
 
 
@@ -90,26 +89,6 @@ class SetupResult:
 
 # -- finding -------------------------------------------------------------------------------
 
-def count_answers(bus: DynamixelBus, servo_id: int) -> int:
-    """How many servos answer a ping of ``servo_id`` at the port's baud.
-
-    The bus's ping and scan keep the first reply per ID, so this listens for the whole
-    budget of two replies: a second status, or bytes that do not decode (replies colliding
-    on a real line), count as several servos.
-    """
-    packet = p.encode_instruction(servo_id, p.PING)
-    dec = p.StreamDecoder()
-    with bus.port.transaction(replies=2) as port:
-        port.clearPort()
-        port.writePort(packet)
-        port.set_timeout(port.timeout_for(2 * PING_STATUS_BYTES, 2, len(packet)))
-        data = port.read_until_deadline(4 * PING_STATUS_BYTES)
-    items = dec.feed(data) + dec.flush()
-    statuses = sum(1 for i in items if isinstance(i, p.Status) and i.id == servo_id)
-    garbled = any(isinstance(i, p.DecodeError) for i in items) or dec.skipped
-    return max(2, statuses) if garbled else statuses
-
-
 def find_servos(bus: DynamixelBus, ia: Interaction | None = None, *,
                 bauds: Iterable[int] = FASTEST_FIRST) -> list[FoundServo]:
     """Every servo answering at any of ``bauds`` (a broadcast ping per baud, fastest first,
@@ -122,14 +101,14 @@ def find_servos(bus: DynamixelBus, ia: Interaction | None = None, *,
             if ia is not None:
                 ia.report(Progress(STEP, f"looking for servos at {baud} bps",
                                    fraction=k / len(bauds)))
-            if not bus.port.setBaudRate(baud):
+            if not bus.change_baud(baud):
                 continue
             for info in bus.scan():
-                n = count_answers(bus, info.id)
+                n = bus.count_answers(info.id)
                 found.append(FoundServo(info.id, info.model_number, info.firmware, baud,
                                         max(n, 1)))
     finally:
-        bus.port.setBaudRate(original)
+        bus.change_baud(original)
     return found
 
 
@@ -217,11 +196,11 @@ def _apply_plan(bus: DynamixelBus, clock: Clock, servos: dict[str, FoundServo],
     changes: dict[str, dict[str, tuple[int, int]]] = {k: {} for k in servos}
     for k in servos:  # settings first, at the servos' own IDs and bauds
         i, b = state[k]
-        bus.port.setBaudRate(b)
+        bus.change_baud(b)
         changes[k].update(_prepare(ServoIO(bus, i, clock, k)))
     for k, what, value in ops:
         i, b = state[k]
-        bus.port.setBaudRate(b)
+        bus.change_baud(b)
         if what == "id":
             # EEPROM: torque is off since _prepare. The status comes from the old ID.
             bus.write(i, Reg.ID, value)
@@ -230,7 +209,7 @@ def _apply_plan(bus: DynamixelBus, clock: Clock, servos: dict[str, FoundServo],
         else:
             bus.set_baud(i, value)   # the status comes at the old rate
             state[k] = (i, value)
-        bus.port.setBaudRate(state[k][1])
+        bus.change_baud(state[k][1])
         bus.wait_for(state[k][0], 1.0, clock)
         first = changes[k].get(what, (servos[k].id if what == "id" else servos[k].baud,))[0]
         changes[k][what] = (first, value)
@@ -239,7 +218,7 @@ def _apply_plan(bus: DynamixelBus, clock: Clock, servos: dict[str, FoundServo],
 
 def _verify(bus: DynamixelBus, clock: Clock, ids: dict[str, int], baud: int,
             models: dict[str, int]) -> dict[str, FoundServo]:
-    bus.port.setBaudRate(baud)
+    bus.change_baud(baud)
     out = {}
     for name, sid in ids.items():
         try:
@@ -261,7 +240,7 @@ def _verify(bus: DynamixelBus, clock: Clock, ids: dict[str, int], baud: int,
         if bad:
             raise CalibrationError(f"the {name} servo (ID {sid}) reads back " + ", ".join(bad),
                                    step=STEP, joint=name, servo_id=sid)
-        if count_answers(bus, sid) > 1:
+        if bus.count_answers(sid) > 1:
             raise CalibrationError(f"several servos answer as ID {sid} at {baud} bps",
                                    step=STEP, joint=name, servo_id=sid)
         out[name] = FoundServo(sid, info.model_number, info.firmware, baud)

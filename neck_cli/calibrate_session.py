@@ -15,7 +15,7 @@ from collections.abc import Callable
 
 from neck_cli.calibrate_summary import wrote_line
 from neck_cli.calibrate_terminal import TerminalInteraction
-from neck_cli.common import clock_for, need_port
+from neck_cli.common import need_port
 from neck_cli.exits import EXIT_OK, EXIT_USAGE, guard
 
 
@@ -53,7 +53,7 @@ def open_bus(url: str, cfg):
 
     bus = DynamixelBus.open(url, baud=cfg.bus.baud, latency_ms=cfg.bus.latency_ms,
                             retries=cfg.bus.retries)
-    return bus, clock_for(url)
+    return bus, bus.clock
 
 
 def step_session(args, step: str, work) -> int:

@@ -13,7 +13,7 @@ from __future__ import annotations
 from neck_cli import calibrate_summary as say
 from neck_cli.calibrate_session import err, guarded, servos_into, step_session
 from neck_cli.calibrate_terminal import TerminalInteraction
-from neck_cli.common import clock_for, need_port
+from neck_cli.common import need_port
 from neck_cli.exits import EXIT_FAIL, EXIT_OK, EXIT_USAGE
 
 STEPS = ("setup", "zero", "direction", "range", "timing", "verify")
@@ -35,7 +35,7 @@ def run_setup(args) -> int:
         models = [template.pan.model, template.tilt.model] if template else None
         bus = DynamixelBus.open(url, baud=args.baud)
         try:
-            result = setup_servos(bus, TerminalInteraction(), clock_for(url),
+            result = setup_servos(bus, TerminalInteraction(), bus.clock,
                                   pan_id=args.pan_id, tilt_id=args.tilt_id, baud=args.baud,
                                   models=models)
         finally:
@@ -162,7 +162,7 @@ def run_all(args) -> int:
                                 latency_ms=template.bus.latency_ms,
                                 retries=template.bus.retries)
         try:
-            result = calibrate_all(bus, TerminalInteraction(unattended=True), clock_for(url),
+            result = calibrate_all(bus, TerminalInteraction(unattended=True), bus.clock,
                                    template=template,
                                    margin_deg=args.all_margin, baud=args.all_baud)
         finally:

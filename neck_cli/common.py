@@ -9,29 +9,6 @@ behaviour stays in its module.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from urllib.parse import urlsplit
-
-
-def clock_for(url: str):
-    """The bus clock of a simulated ``fake://`` bus (a SimClock), else the real clock.
-
-    A ``fake://`` bus registered with a simulated clock must be driven on that clock, or
-    its servos would never move; every other port runs in real time. Call it after the
-    port was opened, so that an unregistered ``fake://`` name has been created.
-    """
-    from neck_driver.clock import RealClock
-
-    if url.startswith("fake://"):
-        from neck_driver.fake import get_bus
-
-        parts = urlsplit(url)
-        try:
-            clock = get_bus(parts.netloc or parts.path.lstrip("/")).clock
-        except KeyError:
-            clock = None
-        if getattr(clock, "simulated", False):
-            return clock
-    return RealClock()
 
 
 def add_port_option(parser, dest: str = "port") -> None:
@@ -53,13 +30,11 @@ def need_port(args, dest: str = "port") -> str:
 
 
 def connect_neck(url: str, cfg, **kwargs):
-    """``Neck.connect`` on ``url`` with the port's clock (``clock_for``)."""
+    """``Neck.connect`` on ``url``; the neck runs on the port's clock (an emulated bus's
+    simulated clock, else the real one)."""
     from neck_driver.neck import Neck
-    from neck_driver.port import open_port
 
-    if url.startswith("fake://"):
-        open_port(url, baudrate=cfg.bus.baud).closePort()  # make sure the bus exists
-    return Neck.connect(url, cfg, clock=clock_for(url), **kwargs)
+    return Neck.connect(url, cfg, **kwargs)
 
 
 def number_arg(kind: type, ok, outside: str, *, not_number: str | None = None):

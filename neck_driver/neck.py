@@ -23,7 +23,7 @@ import threading
 
 from . import profile as prof
 from .bus import DynamixelBus
-from .clock import Clock, RealClock
+from .clock import Clock
 from .config import JOINTS, HeadConfig, default_config
 from .configure import NeckSetup
 from .control_table import Reg
@@ -49,7 +49,7 @@ class Neck(NeckSetup, NeckMotion, NeckRecovery):
     def __init__(self, bus: DynamixelBus, config: HeadConfig, *, clock: Clock | None = None):
         self.bus = bus
         self.config = config
-        self.clock = clock if clock is not None else RealClock()
+        self.clock = clock if clock is not None else bus.clock
         self.mode = config.bus.profile
         self._j = {name: make_joint(name, config.joint(name)) for name in JOINTS}
         self._ids = tuple(self._j[n].cfg.id for n in JOINTS)

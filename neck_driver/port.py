@@ -41,6 +41,7 @@ from pathlib import Path
 import serial
 from dynamixel_sdk import PortHandler
 
+from .clock import Clock, RealClock
 from .errors import NeckError, PortError
 
 try:
@@ -140,6 +141,7 @@ class NeckPort(PortHandler):
         self._late = 0             # bytes that had arrived when the deadline passed
         self._read_timeout: float | None = None
         self.last_timeout_s = 0.0  # the budget of the latest transaction, for diagnostics
+        self._real_clock = RealClock()
 
     # -- opening ---------------------------------------------------------------------------
 
@@ -304,6 +306,25 @@ class NeckPort(PortHandler):
         return (time.monotonic() - self.packet_start_time) * 1000.0
 
     # -- helpers for the bus -----------------------------------------------------------------
+
+    @property
+    def clock(self) -> Clock:
+        """The clock the line runs on: an emulated line's own (a ``fake://`` bus on a
+        simulated clock), else the real clock."""
+        clock = getattr(self.ser, "clock", None)
+        return clock if clock is not None else self._real_clock
+
+    def discard_input(self) -> None:
+        self.clearPort()
+
+    def send(self, packet: bytes) -> int:
+        return self.writePort(packet)
+
+    def receive(self, length: int) -> bytes:
+        return self.readPort(length)
+
+    def timed_out(self) -> bool:
+        return self.isPacketTimeout()
 
     def read_until_deadline(self, length: int) -> bytes:
         """Read up to ``length`` bytes, returning early only when all have arrived."""

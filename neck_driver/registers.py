@@ -1,27 +1,19 @@
-"""Register access by ``Reg`` name: values to and from bytes, and the typed bus methods.
+"""Registers by ``Reg`` name: values to and from bytes, and the typed methods of a bus.
 
-Owns the register level of ``DynamixelBus``: decoding a block of bytes into registers (signed
-aware), range-checking and packing values before anything is sent (``LimitError``, the
-servo untouched), and ``RegisterAccess``, the base class that gives the bus ``read``,
-``write``, ``read_regs``, ``write_regs``, ``write_no_reply``, ``sync_read_regs``,
-``sync_write_regs``, ``hardware_error`` and ``table`` on top of its raw block transactions.
-
-It does not send anything itself and never touches the SDK: the bytes go through the
-transactions of ``bus`` (``read_block``, ``write_block``, ``write_block_no_reply``,
-``sync_read``, ``sync_write``, ``ping``), template methods in the python-can sense. Register
-addresses and ranges are data in ``control_table``.
+Values are range-checked and packed before anything is sent (``LimitError``: the servo is
+untouched); blocks decode signed-aware. ``RegisterAccess`` gives a bus ``read``, ``write``
+and the rest on top of the raw block transactions it declares abstract (template methods:
+``DynamixelBus`` implements them). Addresses and ranges are data in ``control_table``.
 """
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Iterable, Mapping
-from typing import TYPE_CHECKING
 
 from .control_table import ControlTable, Reg, control_table
 from .errors import LimitError
-
-if TYPE_CHECKING:
-    from .status import Reply
+from .status import Reply, ServoInfo
 
 HARDWARE_ERROR_STATUS = 70  # e-manual control table; same address on every X-series model
 
@@ -74,12 +66,29 @@ def pack_block(table: ControlTable, values: Mapping[Reg, int], servo_id: int | N
     return regs[0].address, bytes(out)
 
 
-class RegisterAccess:
-    """The typed half of ``DynamixelBus``: registers by name, model-aware, range-checked.
+class RegisterAccess(ABC):
+    """Registers by name, model-aware and range-checked, over a bus's block transactions."""
 
-    The subclass provides ``servos`` ({id: ServoInfo}), ``ping``, ``read_block``,
-    ``write_block``, ``write_block_no_reply``, ``sync_read`` and ``sync_write``.
-    """
+    servos: dict[int, ServoInfo]    # what each ID answered to its latest ping
+
+    @abstractmethod
+    def ping(self, servo_id: int) -> ServoInfo: ...
+
+    @abstractmethod
+    def read_block(self, servo_id: int, address: int, length: int) -> Reply: ...
+
+    @abstractmethod
+    def write_block(self, servo_id: int, address: int, data: bytes) -> None: ...
+
+    @abstractmethod
+    def write_block_no_reply(self, servo_id: int, address: int, data: bytes) -> None: ...
+
+    @abstractmethod
+    def sync_read(self, ids: Iterable[int], address: int, length: int, *,
+                  fast: bool | None = None) -> dict[int, Reply]: ...
+
+    @abstractmethod
+    def sync_write(self, address: int, length: int, data: Mapping[int, bytes]) -> None: ...
 
     def table(self, servo_id: int) -> ControlTable:
         """The control table of ``servo_id``'s model (pinging it the first time)."""

@@ -58,6 +58,11 @@ class Serial(SerialBase):
         except (ValueError, KeyError) as exc:
             raise SerialException(f"{url}: {exc}") from exc
 
+    @property
+    def clock(self):
+        """The emulated bus's clock, which a driver on this port waits on."""
+        return None if self.bus is None else self.bus.clock
+
     def close(self) -> None:
         self.is_open = False  # the bus lives on: reopening the same name shares it
         _open.discard(self)

@@ -7,7 +7,6 @@ import pytest
 from calibration.errors import Aborted, CalibrationError
 from calibration.setup import (
     FASTEST_FIRST,
-    count_answers,
     find_servos,
     plan_assignment,
     setup_servos,
@@ -34,7 +33,7 @@ def configured(servo: EmulatedServo, sid: int, baud: int) -> None:
 def test_two_factory_servos_sharing_id_1_are_set_up_one_at_a_time(head, clock):
     pan, tilt = factory(), factory()
     fb, bus, _ = head(pan, tilt)
-    assert count_answers(_at(bus, 57600), 1) == 2
+    assert _at(bus, 57600).count_answers(1) == 2
     bus.port.setBaudRate(1_000_000)
 
     def plug(person, question):
