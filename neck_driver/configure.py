@@ -18,6 +18,7 @@ It does not own moves or torque (``motion``), recovery (``recovery``), the regis
 from __future__ import annotations
 
 from . import profile as prof
+from . import trajectory as tr
 from .config import JOINTS
 from .control_table import (
     DRIVE_REVERSE,
@@ -255,4 +256,4 @@ class NeckSetup:
                             "connect with apply=True (or `neck config --apply`) before moving")
 
     def _rest_at(self, j: Joint, ticks: int) -> None:
-        j.motion = prof.Motion.rest(self.clock.now(), float(ticks))
+        j.motion = tr.Motion.rest(self.clock.now(), float(ticks))

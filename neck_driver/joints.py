@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from . import profile as prof
+from . import trajectory as tr
 from .config import JointConfig
 from .control_table import MODELS
 from .errors import LimitError, OutsideLimits
@@ -38,7 +38,7 @@ class Joint:
     a_cap: int              # acceleration units of max_acceleration
     has_current: bool
     # the predicted motion of the latest command (ticks, seconds on the neck's clock)
-    motion: prof.Motion = prof.Motion.rest(0.0, 2048.0)
+    motion: tr.Motion = tr.Motion.rest(0.0, 2048.0)
     # the latest state() read: (clock time, moving or profile ongoing, velocity tick/s)
     seen: tuple[float, bool, float] = (-math.inf, False, 0.0)
     torque: bool = False

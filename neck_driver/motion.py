@@ -42,6 +42,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 
 from . import profile as prof
+from . import trajectory as tr
 from .config import JOINTS
 from .control_table import Reg
 from .errors import HardwareAlert, LimitError, NeckError, OutsideLimits, decode_hardware_error
@@ -92,7 +93,7 @@ class NeckMotion:
             g = goal_ticks(j, targets[n])
             if not moving:
                 x = float(round(x))  # at rest the plan counts whole ticks
-            sign[n], u = prof.heading(x, g, v)
+            sign[n], u = tr.heading(x, g, v)
             start[n], goal[n], dist[n] = x, g, abs(g - x)
             if moving:
                 speed[n] = u
@@ -115,7 +116,7 @@ class NeckMotion:
             # Recorded even if the write failed: it may have reached the servos, and a
             # motion that did not happen only makes the next move more careful.
             for n, j in self._j.items():
-                j.motion = prof.Motion(now, start[n], sign[n], plan.shapes[n])
+                j.motion = tr.Motion(now, start[n], sign[n], plan.shapes[n])
         self._last_traffic = now
         self._arrival = now + plan.arrival_ms / 1000.0
         return self._arrival
@@ -192,7 +193,7 @@ class NeckMotion:
             if not j.torque:
                 # A goal written limp is not acted on: Torque Enable then holds the present
                 # position (goal := present), in range or not.
-                j.motion = prof.Motion.rest(now, float(pos))
+                j.motion = tr.Motion.rest(now, float(pos))
                 if goal != pos and outside is not None:
                     outside.append(n)
                 continue
@@ -200,8 +201,8 @@ class NeckMotion:
             # where it is on the way, not from the goal (a time-based profile would be
             # timed for the wrong distance). Still moving, it brakes (at full acceleration)
             # and comes back to ``goal``.
-            sign, u = prof.heading(x, goal, vel)
-            j.motion = prof.Motion(now, x, sign, prof.register_shape(
+            sign, u = tr.heading(x, goal, vel)
+            j.motion = tr.Motion(now, x, sign, tr.register_shape(
                 self.mode, abs(goal - x), u, v, a, velocity_limit=j.v_cap))
         return blocks
 

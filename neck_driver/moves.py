@@ -42,6 +42,7 @@ import math
 from dataclasses import dataclass
 
 from . import profile as prof
+from . import trajectory as tr
 from .errors import LimitError
 from .units import RAD_PER_TICK, RAD_S_PER_VELOCITY_UNIT, velocity_cap_units
 
@@ -184,7 +185,7 @@ class MovePlan:
 
     registers: Registers
     arrival_ms: float
-    shapes: dict[str, prof.Shape]
+    shapes: dict[str, tr.Shape]
 
 
 def plan(mode: str, caps: dict[str, JointCaps], dist: dict[str, float],
@@ -203,7 +204,7 @@ def plan(mode: str, caps: dict[str, JointCaps], dist: dict[str, float],
                                      for n, c in caps.items()})
     check_request(caps, velocity, duration)
     regs: Registers = {}
-    shapes: dict[str, prof.Shape] = {}
+    shapes: dict[str, tr.Shape] = {}
     for n, u in speed.items():
         regs[n], shapes[n] = _moving(mode, caps[n], float(dist[n]), u, velocity, duration)
     rest = {n: c for n, c in caps.items() if n not in speed}
@@ -228,14 +229,14 @@ def plan(mode: str, caps: dict[str, JointCaps], dist: dict[str, float],
     return MovePlan(regs, t_ms, shapes)
 
 
-def _rest_shape(mode: str, c: JointCaps, d: int, reg: tuple[int, int]) -> prof.Shape:
+def _rest_shape(mode: str, c: JointCaps, d: int, reg: tuple[int, int]) -> tr.Shape:
     if d == 0:
-        return prof.REST
-    return prof.register_shape(mode, d, 0.0, reg[1], reg[0], velocity_limit=c.v_cap)
+        return tr.REST
+    return tr.register_shape(mode, d, 0.0, reg[1], reg[0], velocity_limit=c.v_cap)
 
 
 def _moving(mode: str, c: JointCaps, d: float, u: float, velocity: float | None,
-            duration: float | None) -> tuple[tuple[int, int], prof.Shape]:
+            duration: float | None) -> tuple[tuple[int, int], tr.Shape]:
     """Registers and motion of a joint moving at ``u`` tick/s towards a goal ``d`` ticks away:
     full acceleration, the peak speed asked for (or that meets ``duration``)."""
     vel = velocity or c.max_velocity
@@ -244,11 +245,11 @@ def _moving(mode: str, c: JointCaps, d: float, u: float, velocity: float | None,
 
         def make(peak_rad_s: float):
             t1, t3 = _time_registers(c, d, a_t, peak_rad_s / RAD_PER_TICK / 1000.0)
-            return (t1, t3), prof.register_shape(mode, d, u, t3, t1, velocity_limit=c.v_cap)
+            return (t1, t3), tr.register_shape(mode, d, u, t3, t1, velocity_limit=c.v_cap)
     else:
         def make(peak_rad_s: float):
             v = max(1, min(c.v_cap, math.floor(peak_rad_s / RAD_S_PER_VELOCITY_UNIT + 1e-9)))
-            return (c.a_cap, v), prof.register_shape(mode, d, u, v, c.a_cap,
+            return (c.a_cap, v), tr.register_shape(mode, d, u, v, c.a_cap,
                                                      velocity_limit=c.v_cap)
     reg, shape = make(vel)
     if duration is None:

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import threading
 
-from . import profile as prof
+from . import trajectory as tr
 from .bus import DynamixelBus
 from .clock import Clock
 from .config import JOINTS, HeadConfig, default_config
@@ -149,9 +149,9 @@ class Neck(NeckSetup, NeckMotion, NeckRecovery):
                                   alerts.get(j.cfg.id, 0), float(temp), voltage_volts(volts),
                                   pos, mstatus))
             ongoing = bool(moving) or bool(mstatus & 0x02)
-            j.seen = (now, ongoing, vel * prof.TICKS_PER_S_PER_VELOCITY_UNIT)
+            j.seen = (now, ongoing, vel * tr.TICKS_PER_S_PER_VELOCITY_UNIT)
             if not ongoing:
                 # At rest: the measured position is the best start of the next move.
                 if now >= j.motion.end:
-                    j.motion = prof.Motion.rest(now, float(pos))
+                    j.motion = tr.Motion.rest(now, float(pos))
         return NeckState(out[0], out[1], now)

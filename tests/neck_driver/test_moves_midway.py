@@ -24,6 +24,7 @@ from hypothesis import strategies as st
 
 from neck_driver import profile as prof
 from neck_driver import protocol as p
+from neck_driver import trajectory as tr
 from neck_driver.config import default_config
 from neck_driver.control_table import Reg
 from neck_driver.errors import LimitError
@@ -218,10 +219,10 @@ def test_at_rest_moves_are_still_synchronised(emulated):
 @given(d=st.floats(0.0, 3000.0), u=st.floats(-1500.0, 1500.0),
        vmax=st.floats(5.0, 1300.0), a=st.floats(50.0, 30000.0))
 def test_the_override_model_is_the_emulators(d, u, vmax, a):
-    shape = prof.override_shape(d, u, vmax, a)
+    shape = tr.override_shape(d, u, vmax, a)
     traj = emulated_plan(0.0, 0.0, u, d, vmax, a)
     assert shape.duration == pytest.approx(traj.end, rel=1e-9, abs=1e-9)
-    motion = prof.Motion(10.0, 100.0, 1, shape)
+    motion = tr.Motion(10.0, 100.0, 1, shape)
     for k in range(11):
         t = traj.end * k / 10
         x, v = traj.at(t)
@@ -232,7 +233,7 @@ def test_the_override_model_is_the_emulators(d, u, vmax, a):
 
 def test_the_override_model_from_rest_is_the_e_manuals():
     for d, v, a in ((1024, 100, 20), (300, 83, 21), (5, 83, 21), (2000, 10, 3)):
-        shape = prof.register_shape(prof.VELOCITY_BASED, d, 0.0, v, a, velocity_limit=83)
+        shape = tr.register_shape(prof.VELOCITY_BASED, d, 0.0, v, a, velocity_limit=83)
         assert shape.duration * 1000.0 == pytest.approx(
             prof.velocity_profile_ms(d, v, a, velocity_limit=83), rel=1e-9)
 
