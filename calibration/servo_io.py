@@ -1,26 +1,7 @@
-"""One servo as calibration sees it: raw ticks, torque, guarded EEPROM writes, snapshots.
-
-Owns the few servo operations every procedure needs, over the driver's ``DynamixelBus``:
-reading the motion registers in one transaction, torque on (holding where the horn is) and
-off, EEPROM writes that are only ever made with torque off and are read back, slow moves in
-raw ticks, and the snapshot / restore pair with which a procedure puts every register it
-touched back even when an error or Ctrl-C interrupts it (``preserved``). Also the handshake
-of a calibration session (``connect_head``: both IDs answer with the configured models).
-
-It does not own the joint convention (``neck_driver.units`` does; calibration decides only
-``reverse`` and ``zero_offset``), the wire (``bus``), or any decision of a procedure.
-
-Safety rules kept here, so that no procedure can forget them:
-
-* ``write_eeprom`` turns torque off first when it is on (EEPROM is locked while Torque
-  Enable = 1, and a write then would be refused with an Access Error anyway) and verifies by
-  reading back.
-* ``restore`` first stops a moving joint (Goal Position := Present Position), writes the
-  EEPROM registers with torque off, then the RAM ones, then sets
-  torque as the snapshot found it: a joint that was holding holds again *where it is now*
-  (Goal Position := Present Position), one that was free stays free.
-* ``shielded`` runs restore steps to the end even if Ctrl-C arrives in the middle (the
-  interrupt is re-raised afterwards) and retries a step after a communication error.
+"""One servo as calibration sees it: raw ticks, torque, EEPROM written only with torque off
+and read back, slow moves, and the snapshot and restore with which a procedure puts back
+every register it touched, even when Ctrl-C interrupts it (``preserved``, ``shielded``;
+``docs/design.md``, Calibration: safety rules). The handshake is the driver's.
 """
 
 from __future__ import annotations
@@ -31,11 +12,12 @@ from contextlib import contextmanager
 from neck_driver.bus import DynamixelBus, ServoInfo
 from neck_driver.clock import Clock
 from neck_driver.config import JOINTS, HeadConfig
-from neck_driver.control_table import MODELS, MS_PROFILE_ONGOING, Reg
+from neck_driver.configure import check_servos, write_eeprom
+from neck_driver.control_table import MS_PROFILE_ONGOING, Reg
 from neck_driver.errors import (
     CorruptPacket,
+    EepromNotKept,
     HardwareAlert,
-    ModelMismatch,
     NeckError,
     PortError,
     ServoError,
@@ -143,26 +125,21 @@ class ServoIO:
 
     # -- EEPROM ----------------------------------------------------------------------------
 
-    def write_eeprom(self, values: Mapping[Reg, int], *, verify: bool = True) -> None:
-        """Write EEPROM registers with torque off (turning it off first), read them back."""
+    def write_eeprom(self, values: Mapping[Reg, int]) -> None:
+        """Write EEPROM registers with torque off (turning it off first), read them back
+        (``CalibrationError`` for a value not kept; ``ValueError`` for a RAM register)."""
         if not values:
             return
-        table = self.table
-        for reg in values:
-            if not table[reg].eeprom:
-                raise ValueError(f"{reg.value} is not an EEPROM register")
+        try:
+            write_eeprom(self.bus, self.id, values, joint=self.joint,
+                         read_back=lambda: {reg: self.read(reg) for reg in values},
+                         torque_off=self._torque_off_if_on)
+        except EepromNotKept as e:
+            raise CalibrationError(str(e), joint=self.joint, servo_id=self.id) from e
+
+    def _torque_off_if_on(self) -> None:
         if self.torque_enabled():
             self.torque_off()
-        for reg in sorted(values, key=lambda r: table[r].address):
-            self.bus.write(self.id, reg, int(values[reg]))
-        if verify:
-            back = {reg: self.read(reg) for reg in values}
-            bad = {r: (back[r], int(v)) for r, v in values.items() if back[r] != int(v)}
-            if bad:
-                raise CalibrationError(
-                    f"the {self.joint} servo (ID {self.id}) did not keep "
-                    + ", ".join(f"{r.value} = {v} (reads {b})" for r, (b, v) in bad.items()),
-                    joint=self.joint, servo_id=self.id)
 
     # -- snapshots ---------------------------------------------------------------------------
 
@@ -255,23 +232,7 @@ def _restorer(io: ServoIO, snap: Mapping[Reg, int]) -> Callable[[], None]:
 
 def connect_head(bus: DynamixelBus, cfg: HeadConfig) -> dict[str, ServoInfo]:
     """Ping both joints' IDs at the bus's baud; ``ModelMismatch`` if a model differs."""
-    infos = {}
-    for name in JOINTS:
-        j = cfg.joint(name)
-        try:
-            info = bus.ping(j.id)
-        except ServoTimeout as e:
-            raise ServoTimeout(f"the {name} servo (ID {j.id}) does not answer at {bus.baud} bps: "
-                               f"check power, cable, ID and baud (`neck calibrate setup`)",
-                               servo_id=j.id) from e
-        if info.model_number != j.model_number:
-            found = MODELS[info.model_number].name if info.model_number in MODELS \
-                else f"model number {info.model_number}"
-            raise ModelMismatch(f"the {name} servo (ID {j.id}) is a {found}, the configuration "
-                                f"says {j.model}", servo_id=j.id, expected=j.model_number,
-                                found=info.model_number)
-        infos[name] = info
-    return infos
+    return check_servos(bus, cfg.joints, remedy="`neck calibrate setup`")
 
 
 def head_ios(bus: DynamixelBus, cfg: HeadConfig, clock: Clock) -> dict[str, ServoIO]:

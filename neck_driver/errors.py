@@ -1,9 +1,5 @@
 """The one exception tree of the neck stack.
 
-Owns every exception type that the driver, the emulator, the configuration loader and the
-layers above raise for hardware, wire and input problems. It does not own messages that
-tests match on: tests assert on the type and the attributes, never on the text.
-
 Each class also inherits the nearest builtin, so generic handlers keep working::
 
     NeckError
@@ -11,16 +7,25 @@ Each class also inherits the nearest builtin, so generic handlers keep working::
     +-- ServoTimeout(TimeoutError)    no (complete) status packet in time
     +-- CorruptPacket(NeckError)      a reply arrived but is malformed (CRC, length, header)
     +-- ServoError(NeckError)         the servo answered with an error number (status byte)
+    |   +-- EepromNotKept             an EEPROM value read back is not the one written
     +-- HardwareAlert(NeckError)      Hardware Error Status flags are set (alert bit)
     +-- LimitError(ValueError)        a target or setting outside what is allowed
     |   +-- OutsideLimits             a joint with torque on lies outside its (new) limits
     +-- ModelMismatch(NeckError)      the servo at an ID is not the model the config names
     +-- ConfigError(ValueError)       a configuration / scenario file or value is invalid
 
-Every error carries ``servo_id`` where it applies (``None`` otherwise).
+Every error carries ``servo_id`` where it applies, and ``exit_code``, the status a command
+ends with for it (1 a runtime failure, 2 bad input). Tests assert on types and attributes,
+never on message text.
 """
 
 from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .control_table import Reg
 
 # Status packet error numbers (e-manual, Protocol 2.0, "Error" field, bits 6..0).
 ERROR_NAMES = {
@@ -88,6 +93,16 @@ class ServoError(NeckError):
         return ERROR_NAMES.get(self.error, f"error {self.error}")
 
 
+class EepromNotKept(ServoError):
+    """An EEPROM value read back differs from the one written; ``differences`` maps each
+    register to (read back, written)."""
+
+    def __init__(self, message: str = "", *, servo_id: int | None = None,
+                 differences: Mapping[Reg, tuple[int, int]] | None = None):
+        super().__init__(message, servo_id=servo_id, error=1)  # 1: Result Fail
+        self.differences = dict(differences or {})
+
+
 class HardwareAlert(NeckError):
     """A servo reports Hardware Error Status flags; torque is off until reboot."""
 
@@ -116,17 +131,11 @@ class LimitError(NeckError, ValueError):
 
 
 class OutsideLimits(LimitError):
-    """A joint lies outside the range it may hold (its new Min/Max Position Limit), and
-    would be left holding there: ``apply_configuration`` refused it with torque on before
-    writing anything, or (when only the write showed it outside, in the tick frame the
-    write made) wrote its settings and left its torque off, limp; or a time-based hold
-    cannot bring it back. ``written`` says whether settings were written (the joint is then
-    limp), ``value`` is its angle (rad), ``allowed`` the range (rad), ``ticks`` its Present
-    Position.
-
-    Not the caller's input but the head's state: move the joint into the range (with the
-    limits it has now) or by hand with torque off, then retry.
-    """
+    """A joint lies outside the range it may hold and would be left holding there:
+    refused before anything was written, or (``written``) left limp with its settings
+    written; ``value`` is its angle (rad), ``allowed`` the range, ``ticks`` its Present
+    Position. The head's state, not the caller's input (``docs/design.md``, Driver:
+    applying a configuration)."""
 
     exit_code = 1  # the head's state, not the caller's input
 

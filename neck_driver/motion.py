@@ -1,95 +1,160 @@
-"""The neck's moves: safe goals for both joints, the arrival they predict, torque and stop.
+"""The motion planner: what each joint was last commanded, and the bus writes that move it.
 
-Owns ``NeckMotion``, the part of ``Neck`` that moves: targets checked against the joint
-limits and velocity against max_velocity before anything is sent, a refused move for a
-joint with a latched alert or torque off, the plan glue (each joint's present motion from
-its record, ``moves.plan`` for the registers, their last range check) and one Sync Write of
-profile and goal for both joints, the predicted arrival, ``wait``; torque on and off, the
-hold that ``torque_on``, ``stop`` and ``rest`` write, and the motion records they keep.
-
-It does not own the move timing formulas (``profile``), the profile registers of a
-two-joint move (``moves``), the per-joint record (``joints``), the wire (``bus``) or the
-watchdog re-arming before a goal (``recovery``).
-
-Profile mode: velocity-based by default (``[bus] profile = "velocity"``). In that mode the
-servo itself caps Profile Velocity at the Velocity Limit (44) we write from max_velocity, a
-hardware backstop a time-based profile does not give, and it works on every firmware. Both
-joints still arrive together (``moves``): the shorter move gets V and A scaled by the
-distance ratio. ``profile = "time"`` writes the same t3 to both.
-
-Moves commanded while a joint still moves: the servo re-plans from its present position and
-velocity at the new Profile Acceleration, braking first when it moves away from the new goal
-or too fast to stop before it (the e-manual's Velocity Override; ``profile``). The neck keeps
-the predicted motion of each joint (``profile.Motion``: what it last commanded, when, from
-where and at what speed), so it knows without a bus read whether a joint still moves and at
-what velocity. A joint moving at the command gets its full acceleration, not one scaled to
-synchronise it (``moves``): it then brakes no softer than the profile it was on and stops
-within the span of where it was going and where it is sent, never past a joint limit. The
-arrival returned is that of the re-planned motion, braking included. The record is the
-servo's own desired trajectory (Velocity Trajectory 136), which the profile generator
-continues from, so it beats a Present Velocity read (noisy, lagging, a round trip). What
-could make it wrong is covered conservatively: a motion counts as ongoing until its arrival
-plus the joint's timing excess, and a joint that a ``state()`` read in the last 0.5 s saw
-moving after its predicted arrival counts as moving at the velocity read. ``stop()`` and
-``torque_on()`` record the braking their hold goal causes (they read the state anyway).
+It keeps, per joint, the predicted motion of the latest goal (``trajectory.Motion``), the
+latest state read and whether torque is on, plus the profile mode the servos run and the
+predicted arrival. From these it plans moves that start at rest or mid-move (``moves.plan``)
+and the holds of ``torque_on`` and ``stop``, without a bus read. The rule: no goal outside
+a joint's limits, nor profile registers outside their range, is ever sent.
 """
 
 from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Iterator
-from contextlib import contextmanager
+from collections.abc import Iterable, Sequence
 
 from . import profile as prof
 from . import trajectory as tr
+from .bus import DynamixelBus
+from .clock import Clock
 from .config import JOINTS
-from .control_table import Reg
+from .control_table import MS_PROFILE_ONGOING, Reg
 from .errors import HardwareAlert, LimitError, NeckError, OutsideLimits, decode_hardware_error
-from .joints import check_target, goal_ticks, present
+from .joints import Joint, check_target, goal_ticks
 from .moves import plan as plan_moves
 from .moves import plan_move
-from .state import NeckState
+from .state import (
+    STATE_ADDRESS,
+    STATE_HEAD,
+    STATE_LENGTH,
+    STATE_TAIL,
+    STATE_TAIL_OFFSET,
+    JointState,
+    NeckState,
+)
+from .units import load_fraction, voltage_volts
+from .watchdog import Watchdog
 
 MOVE_ADDRESS = 108                    # Profile Acceleration 108, Profile Velocity 112, Goal 116
 MOVE_BLOCK = struct.Struct("<IIi")    # Profile Acceleration, Profile Velocity, Goal Position
 MOVE_LENGTH = MOVE_BLOCK.size         # 12 bytes, 108..119
 PROFILE_MAX = 32767                   # Profile Acceleration / Velocity range
+SEEN_MOVING_S = 0.5                   # a state() read this recent that saw motion counts
+HOLD_MIN_S = 2.0                      # a time-based hold brings a joint back no faster
 
 
-class NeckMotion:
-    """Moves, torque and stop, for ``Neck`` (which provides ``bus``, ``clock``, ``config``,
-    ``mode``, ``_j``, ``_caps``, ``_lock``, ``_arrival``, ``_last_traffic``, ``state``,
-    ``_check_mode`` and ``_rearm_watchdog_if_needed``)."""
+class MotionPlanner:
+    """Moves, holds and torque of the ``joints`` on ``bus``; the goal writes go through
+    ``watchdog`` (re-armed before a goal after a silence)."""
 
-    def move_to(self, pan: float, tilt: float, velocity: float | None = None,
-                duration: float | None = None) -> float:
-        """Move both joints (rad); return the predicted arrival (absolute clock time).
+    def __init__(self, bus: DynamixelBus, joints: dict[str, Joint], clock: Clock,
+                 watchdog: Watchdog, mode: str):
+        self._bus = bus
+        self._joints = joints
+        self._clock = clock
+        self._watchdog = watchdog
+        self.mode = mode                       # the profile mode the servos run
+        self._mode_conflict = False
+        self._ids = tuple(joints[n].cfg.id for n in JOINTS)
+        self._caps = {n: j.caps for n, j in joints.items()}
+        self._motion = {n: tr.Motion.rest(0.0, 2048.0) for n in joints}
+        # the latest state read: (clock time, moving or profile ongoing, velocity tick/s)
+        self._seen = {n: (-math.inf, False, 0.0) for n in joints}
+        self._torque = {n: False for n in joints}
+        self._arrival = clock.now()
 
-        ``velocity`` (rad/s) is the peak speed of the longer move, default and maximum the
-        joints' max_velocity; ``duration`` (s) asks both joints to arrive after that time.
-        Anything out of range raises ``LimitError`` and nothing is sent.
-        """
-        with self._lock:
-            return self._move_to(pan, tilt, velocity, duration)
+    # -- what the planner knows -----------------------------------------------------------
 
-    def _move_to(self, pan, tilt, velocity, duration) -> float:
-        self._check_mode()
-        targets = {"pan": check_target(self._j["pan"], pan),
-                   "tilt": check_target(self._j["tilt"], tilt)}
-        for name, j in self._j.items():
-            flags = self.bus.alerts.get(j.cfg.id)
+    @property
+    def arrival(self) -> float:
+        return self._arrival
+
+    def adopt_modes(self, found: set[str]) -> None:
+        """The profile modes the servos' Drive Modes say, for a head connected without
+        applying the configuration: the profile registers mean what the servos make of them
+        (a velocity read as a time-based t3 would be a far faster move), and servos that
+        disagree refuse every move."""
+        if len(found) == 1:
+            self.mode = found.pop()
+        else:
+            self._mode_conflict = True
+
+    def check_mode(self) -> None:
+        if self._mode_conflict:
+            raise NeckError("the servos disagree on the profile mode (Drive Mode bit 2): "
+                            "connect with apply=True (or `neck config --apply`) before moving")
+
+    def torque_found(self, name: str, on: bool) -> None:
+        """Torque Enable as read from the servo."""
+        self._torque[name] = on
+
+    def rest_at(self, name: str, ticks: int) -> None:
+        """Joint ``name`` is at rest at ``ticks`` now (read from the servo)."""
+        self._motion[name] = tr.Motion.rest(self._clock.now(), float(ticks))
+
+    def present(self, name: str, now: float) -> tuple[float, float, bool]:
+        """(position ticks, velocity tick/s, still moving) of joint ``name`` at ``now``,
+        from what it was last commanded (no bus traffic). A motion counts as ongoing until
+        its arrival plus the joint's timing excess; a joint a recent ``read_state`` saw
+        moving after that counts as moving at the velocity read."""
+        m = self._motion[name]
+        if m.moves and now < m.end + self._joints[name].cfg.timing_excess_s:
+            x, v = m.at(now)
+            return x, v, True
+        t_seen, seen_moving, v_seen = self._seen[name]
+        if seen_moving and t_seen >= m.end and now - t_seen < SEEN_MOVING_S:
+            # Read moving after its predicted arrival (a real servo lags its profile, or
+            # something else moved it): trust the reading's velocity.
+            return m.target, v_seen, True
+        return m.target, 0.0, False
+
+    # -- state -----------------------------------------------------------------------------
+
+    def read_state(self) -> NeckState:
+        """Both joints in SI units from one Sync Read of the block 122..146; a joint at rest
+        starts its next move from the position read."""
+        replies = self._bus.sync_read(self._ids, STATE_ADDRESS, STATE_LENGTH)
+        now = self._clock.now()
+        self._watchdog.note_traffic(now)
+        alerts = self._bus.alerts
+        out = []
+        for name in JOINTS:
+            j = self._joints[name]
+            d = replies[j.cfg.id].data
+            moving, mstatus, _pwm, load, vel, pos = STATE_HEAD.unpack_from(d, 0)
+            volts, temp = STATE_TAIL.unpack_from(d, STATE_TAIL_OFFSET)
+            out.append(JointState(j.units.to_rad(pos), j.units.velocity(vel), bool(moving),
+                                  load_fraction(load, has_current=j.has_current,
+                                                reverse=j.cfg.reverse),
+                                  alerts.get(j.cfg.id, 0), float(temp), voltage_volts(volts),
+                                  pos, mstatus))
+            ongoing = bool(moving) or bool(mstatus & MS_PROFILE_ONGOING)
+            self._seen[name] = (now, ongoing, vel * tr.TICKS_PER_S_PER_VELOCITY_UNIT)
+            if not ongoing and now >= self._motion[name].end:
+                self._motion[name] = tr.Motion.rest(now, float(pos))
+        return NeckState(out[0], out[1], now)
+
+    # -- moves -----------------------------------------------------------------------------
+
+    def move(self, pan: float, tilt: float, velocity: float | None,
+             duration: float | None) -> float:
+        """Move both joints (rad); the predicted arrival (absolute clock time)."""
+        self.check_mode()
+        targets = {"pan": check_target(self._joints["pan"], pan),
+                   "tilt": check_target(self._joints["tilt"], tilt)}
+        for name, j in self._joints.items():
+            flags = self._bus.alerts.get(j.cfg.id)
             if flags:
                 raise HardwareAlert(f"the {name} servo (ID {j.cfg.id}) has a latched alert "
                                     f"({', '.join(decode_hardware_error(flags))}): call "
                                     f"recover()", servo_id=j.cfg.id, flags=flags, joint=name)
-            if not j.torque:
+            if not self._torque[name]:
                 raise NeckError(f"torque is off on the {name} servo; call torque_on()",
                                 servo_id=j.cfg.id)
-        now = self.clock.now()
+        now = self._clock.now()
         start, goal, sign, dist, speed = {}, {}, {}, {}, {}
-        for n, j in self._j.items():
-            x, v, moving = present(j, now)
+        for n, j in self._joints.items():
+            x, v, moving = self.present(n, now)
             g = goal_ticks(j, targets[n])
             if not moving:
                 x = float(round(x))  # at rest the plan counts whole ticks
@@ -103,74 +168,46 @@ class NeckMotion:
         for n, (a, v) in regs.items():
             # Profile registers are 0..32767, as times 0..32737 (e-manual); the plan keeps
             # them there, and this is the last line before the wire.
-            if not (0 <= a <= top and 0 <= v <= top
-                    and self._j[n].tick_lo <= goal[n] <= self._j[n].tick_hi):
+            if not (0 <= a <= top and 0 <= v <= top and self._joints[n].inside(goal[n])):
                 raise LimitError(f"{n} move registers out of range: A={a}, V={v}, "
-                                 f"goal={goal[n]}", servo_id=self._j[n].cfg.id, joint=n)
-        self._rearm_watchdog_if_needed(now)
+                                 f"goal={goal[n]}", servo_id=self._joints[n].cfg.id, joint=n)
+        self._watchdog.before_goal(now)
         try:
-            self.bus.sync_write(MOVE_ADDRESS, MOVE_LENGTH,
-                                {j.cfg.id: MOVE_BLOCK.pack(*regs[n], goal[n])
-                                 for n, j in self._j.items()})
+            self._bus.sync_write(MOVE_ADDRESS, MOVE_LENGTH,
+                                 {j.cfg.id: MOVE_BLOCK.pack(*regs[n], goal[n])
+                                  for n, j in self._joints.items()})
         finally:
             # Recorded even if the write failed: it may have reached the servos, and a
             # motion that did not happen only makes the next move more careful.
-            for n, j in self._j.items():
-                j.motion = tr.Motion(now, start[n], sign[n], plan.shapes[n])
-        self._last_traffic = now
+            for n in self._joints:
+                self._motion[n] = tr.Motion(now, start[n], sign[n], plan.shapes[n])
+        self._watchdog.note_traffic(now)
         self._arrival = now + plan.arrival_ms / 1000.0
         return self._arrival
 
-    def predict_move_time(self, from_pose: tuple[float, float], to_pose: tuple[float, float],
-                          velocity: float | None = None) -> float:
-        """Seconds a move from ``from_pose`` to ``to_pose``, starting at rest, would take (no
-        bus traffic). ``move_to`` returns the arrival of a move started mid-move."""
-        start, goal = {}, {}
-        for (name, j), a, b in zip(self._j.items(), from_pose, to_pose):
-            start[name] = goal_ticks(j, check_target(j, a))
-            goal[name] = goal_ticks(j, check_target(j, b))
-        return self._plan(start, goal, velocity, None)[1] / 1000.0
+    def predict(self, from_pose: Sequence[float], to_pose: Sequence[float],
+                velocity: float | None) -> float:
+        """Seconds a move from ``from_pose`` to ``to_pose`` started at rest would take."""
+        dist = {}
+        for (name, j), a, b in zip(self._joints.items(), from_pose, to_pose):
+            start = goal_ticks(j, check_target(j, a))
+            dist[name] = abs(goal_ticks(j, check_target(j, b)) - start)
+        return plan_move(self.mode, self._caps, dist, velocity, None)[1] / 1000.0
 
-    @property
-    def arrival(self) -> float:
-        """Predicted arrival time of the latest move (absolute clock time)."""
-        return self._arrival
+    # -- holds and torque --------------------------------------------------------------------
 
-    def _plan(self, start: dict[str, int], goal: dict[str, int], velocity: float | None,
-              duration: float | None) -> tuple[dict[str, tuple[int, int]], float]:
-        dist = {n: abs(goal[n] - start[n]) for n in self._j}
-        return plan_move(self.mode, self._caps, dist, velocity, duration)
-
-    def wait(self, timeout: float | None = None, poll_s: float = 0.02) -> NeckState:
-        """Sleep until the predicted arrival, then poll until neither joint moves."""
-        deadline = None if timeout is None else self.clock.now() + timeout
-        delay = self._arrival - self.clock.now()
-        if delay > 0:
-            self.clock.sleep(delay if deadline is None else min(delay, timeout))
-        while True:
-            st = self.state()
-            if not st.moving and not (st.pan.moving_status & 0x02) \
-                    and not (st.tilt.moving_status & 0x02):
-                return st
-            if deadline is not None and self.clock.now() >= deadline:
-                return st
-            self.clock.sleep(poll_s)
-
-    # -- torque, stop ---------------------------------------------------------------------
-
-    def _hold_blocks(self, names, outside: list[str] | None = None) -> dict[int, bytes]:
-        """Sync Write blocks that make ``names`` hold where they are now, gently.
-
-        ``outside`` collects the joints with torque off that lie outside their range
-        (``torque_on`` brings them back once Torque Enable has held them there)."""
-        self._check_mode()
-        st = self.state()
-        now = self.clock.now()
+    def _hold_blocks(self, names: Iterable[str], outside: list[str] | None = None
+                     ) -> dict[int, bytes]:
+        """Sync Write blocks that make ``names`` hold where they are now, gently; the
+        joints with torque off that lie outside their range go to ``outside``."""
+        self.check_mode()
+        st = self.read_state()
+        now = self._clock.now()
         blocks = {}
         for n in names:
-            j = self._j[n]
+            j = self._joints[n]
             pos = st.joint(n).ticks
-            x, vel, moving = present(j, now)
+            x, vel, moving = self.present(n, now)
             if not moving:
                 x, vel = float(pos), 0.0
             goal = min(max(pos, j.tick_lo), j.tick_hi)
@@ -178,7 +215,8 @@ class NeckMotion:
             if self.mode == prof.TIME_BASED:
                 # A joint outside its range comes back into it: no faster than its limits.
                 d = abs(goal - pos) * 2 * math.pi / 4096
-                t = max(2.0, prof.move_time(d, j.cfg.max_velocity, j.cfg.max_acceleration))
+                t = max(HOLD_MIN_S, prof.move_time(d, j.cfg.max_velocity,
+                                                   j.cfg.max_acceleration))
                 r = prof.time_profile_for_duration(d, t, j.cfg.max_acceleration)
                 if r is None:
                     # The head's state, not the caller's input (exit 1, not usage).
@@ -190,77 +228,57 @@ class NeckMotion:
                                         allowed=(j.cfg.min, j.cfg.max), ticks=pos)
                 a, v = r.acceleration, r.velocity
             blocks[j.cfg.id] = MOVE_BLOCK.pack(a, v, goal)
-            if not j.torque:
+            if not self._torque[n]:
                 # A goal written limp is not acted on: Torque Enable then holds the present
                 # position (goal := present), in range or not.
-                j.motion = tr.Motion.rest(now, float(pos))
+                self._motion[n] = tr.Motion.rest(now, float(pos))
                 if goal != pos and outside is not None:
                     outside.append(n)
                 continue
             # Outside its range the joint travels to the goal: the next move starts from
-            # where it is on the way, not from the goal (a time-based profile would be
-            # timed for the wrong distance). Still moving, it brakes (at full acceleration)
-            # and comes back to ``goal``.
+            # where it is on the way (a time-based profile would be timed for the wrong
+            # distance from the goal). Still moving, it brakes at full acceleration and
+            # comes back to ``goal``.
             sign, u = tr.heading(x, goal, vel)
-            j.motion = tr.Motion(now, x, sign, tr.register_shape(
+            self._motion[n] = tr.Motion(now, x, sign, tr.register_shape(
                 self.mode, abs(goal - x), u, v, a, velocity_limit=j.v_cap))
         return blocks
 
-    def torque_on(self, joints: tuple[str, ...] = JOINTS) -> None:
-        """Hold the present position (goal := present, gentle profile), then torque on.
+    def _settle_arrival(self) -> None:
+        # Every joint's motion: a hold may bring a joint back from outside its range.
+        self._arrival = max([self._clock.now()] + [m.end for m in self._motion.values()])
 
-        A joint outside its range (turned there by hand with torque off, or its limits
-        rewritten by another tool) is not left holding there: it is brought back to the
-        nearest limit at its max_velocity and max_acceleration; so is one that already had
-        torque on there (its hold goal is clamped to the limit). ``arrival`` says when. No
-        goal outside the limits is ever sent."""
+    def torque_on(self, joints: tuple[str, ...] = JOINTS) -> None:
+        """Hold the present position (goal := present, gentle profile), then torque on; a
+        joint outside its range is brought back to the nearest limit at its max_velocity
+        and max_acceleration."""
         outside: list[str] = []
-        blocks = self._hold_blocks(joints, outside)
-        self.bus.sync_write(MOVE_ADDRESS, MOVE_LENGTH, blocks)
+        self._bus.sync_write(MOVE_ADDRESS, MOVE_LENGTH, self._hold_blocks(joints, outside))
         for n in joints:
-            self.bus.write(self._j[n].cfg.id, Reg.TORQUE_ENABLE, 1)
-            self._j[n].torque = True
+            self._bus.write(self._joints[n].cfg.id, Reg.TORQUE_ENABLE, 1)
+            self._torque[n] = True
         if outside:
-            # Torque Enable made them hold where they are (goal := present, e-manual, Torque
-            # Enable 64), outside their limits: the hold of a joint with torque on brings
-            # them back.
-            self.bus.sync_write(MOVE_ADDRESS, MOVE_LENGTH, self._hold_blocks(tuple(outside)))
-        # Every joint's motion, as stop(): a joint that had torque on outside its range
-        # travels back to the limit its hold goal is clamped to.
-        self._arrival = max([self.clock.now()] + [j.motion.end for j in self._j.values()])
+            # Torque Enable made them hold where they are, outside their limits (goal :=
+            # present, e-manual, Torque Enable 64): a hold with torque on brings them back.
+            self._bus.sync_write(MOVE_ADDRESS, MOVE_LENGTH, self._hold_blocks(tuple(outside)))
+        self._settle_arrival()
 
     def torque_off(self, joints: tuple[str, ...] = JOINTS) -> None:
         for n in joints:
-            self.bus.write(self._j[n].cfg.id, Reg.TORQUE_ENABLE, 0)
-            self._j[n].torque = False
+            self._bus.write(self._joints[n].cfg.id, Reg.TORQUE_ENABLE, 0)
+            self._torque[n] = False
 
-    @contextmanager
-    def torque_disabled(self, joints: tuple[str, ...] = JOINTS) -> Iterator[None]:
-        """Torque off for EEPROM work; afterwards each joint's torque is as it was: one that
-        had torque on gets it back with ``torque_on``, holding where it is (a hold goal at
-        its present position, clamped to its limits). ``apply_configuration`` does not use
-        this: it decides after its write whether torque may come back."""
-        was = {n: bool(self.bus.read(self._j[n].cfg.id, Reg.TORQUE_ENABLE)) for n in joints}
-        on = tuple(n for n in joints if was[n])
+    def torque_off_where_on(self, joints: tuple[str, ...]) -> tuple[str, ...]:
+        """Torque off on those of ``joints`` that have it on (read now); those joints."""
+        on = tuple(n for n in joints
+                   if self._bus.read(self._joints[n].cfg.id, Reg.TORQUE_ENABLE))
         if on:
             self.torque_off(on)
-        try:
-            yield
-        finally:
-            if on:
-                self.torque_on(on)
+        return on
 
     def stop(self) -> NeckState:
-        """Hold the present position (goal := present). A joint still moving brakes at its
-        max_acceleration and comes back there; ``arrival`` says when."""
-        blocks = self._hold_blocks(JOINTS)
-        self.bus.sync_write(MOVE_ADDRESS, MOVE_LENGTH, blocks)
-        self._arrival = max([self.clock.now()] + [j.motion.end for j in self._j.values()])
-        return self.state()
-
-    def rest(self) -> float:
-        """Go to the configured rest pose; without one, hold. Returns the arrival time."""
-        if self.config.rest is None:
-            self.stop()
-            return self.clock.now()
-        return self.move_to(*self.config.rest)
+        """Hold the present position; a joint still moving brakes at its max_acceleration
+        and comes back there (``arrival`` says when)."""
+        self._bus.sync_write(MOVE_ADDRESS, MOVE_LENGTH, self._hold_blocks(JOINTS))
+        self._settle_arrival()
+        return self.read_state()
