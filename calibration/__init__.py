@@ -1,20 +1,10 @@
 """calibration: from a box of servos to a calibrated head.
 
-Procedures are functions that print nothing; they take the driver's ``DynamixelBus``, the
-head configuration, an ``Interaction`` (questions, progress, live readouts, "done?") and a
-clock, and return results that ``apply`` to a ``HeadConfig`` and ``record`` themselves into
-the file's ``[calibration]`` table. The ``neck calibrate`` commands (``neck_cli``) are the
-thin layer with prompts on top.
-
-Steps, in order: ``setup.setup_servos`` (IDs, baud, Return Delay, Position mode),
-``zero.calibrate_zero``, ``direction.calibrate_direction``, ``ranges.probe_range`` /
-``ranges.record_range``, ``timing.measure_timing``, ``verify.verify_head``; and
-``run.calibrate_all`` for all of them unattended. ``record`` reads and writes the file.
-
-Safety, for every procedure: EEPROM is written only with torque off and read back; every
-register a procedure changes for its own purposes is restored in a ``finally`` (also on
-Ctrl-C), torque then being as the procedure found it; the file is written only by the
-commands, after a step succeeded, atomically, keeping ``FILE.bak``.
+Procedures are functions that print nothing: setup, zero, direction, range, timing and
+verify, and ``run.calibrate_all`` for all of them unattended; the ``neck calibrate``
+commands put the prompts on top. The rule for every procedure: EEPROM only with torque off
+and read back, and every register changed for its own purposes restored however it ends
+(``docs/design.md``, Calibration: safety rules).
 """
 
 from .errors import Aborted, CalibrationError

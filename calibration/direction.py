@@ -1,15 +1,7 @@
-"""Step 3, ``direction``: does a positive joint angle turn the head left (pan) and up (tilt)?
-
-Owns the direction test: per joint a small, slow move in the positive direction of the
-present configuration, the person's answer, the move back, and the resulting ``reverse``.
-
-The direction lives in the configuration (``reverse``), never in Drive Mode bit 0: the
-driver converts in software (``neck_driver.units``) and keeps that bit clear, so the
-servo's limits stay in its own ticks. When a joint is found reversed, its range is mirrored
-(min, max := -max, -min) and so is its rest angle: the same physical range and pose, now in
-the right convention; nothing on the servo changes. The test move is slow (0.2 rad/s by
-default), 10 degrees, and stays inside the servo's present Min/Max Position Limit. The
-profile registers and torque are restored afterwards, also after an error or Ctrl-C.
+"""Step 3, ``direction``: does a positive angle turn the head left (pan) and up (tilt)? A small
+slow move per joint and the person's answer; a reversed joint gets ``reverse`` and a
+mirrored range in the file, never Drive Mode bit 0 (``docs/design.md``, Calibration:
+direction).
 """
 
 from __future__ import annotations

@@ -1,12 +1,6 @@
-"""Errors of the calibration procedures, on top of the driver's tree (``neck_driver.errors``).
-
-Owns the two conditions only calibration has: a procedure that cannot go on with the
-hardware it found (``CalibrationError``), and a person who answered "no" (``Aborted``).
-Wire, servo and configuration problems stay the driver's types (``ServoTimeout``,
-``ModelMismatch``, ``ConfigError``, ...) and pass through unchanged.
-
-``CalibrationError`` inherits ``NeckError`` so one handler in the CLI covers everything.
-Tests assert on the type and the attributes, never on the message.
+"""The two conditions only calibration has: a procedure that cannot go on with the hardware it
+found (``CalibrationError``) and a person who answered "no" (``Aborted``). Both are
+``NeckError`` and exit 1; wire, servo and file problems stay the driver's types.
 """
 
 from __future__ import annotations

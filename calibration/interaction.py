@@ -1,23 +1,7 @@
-"""The seam between a calibration procedure and the person doing it.
-
-Owns the ``Interaction`` protocol the procedures call instead of printing or reading a
-terminal, the ``Progress`` record they report, and ``Unattended``, the interaction of the
-all-in-one ``--auto`` run (and a handy base for scripted tests). It does not own any terminal
-code: ``neck_cli.calibrate_terminal`` implements the protocol with ``input()`` and live lines.
-
-The contract a procedure relies on:
-
-* ``confirm(question) -> bool``: a yes/no question; False (or an exception such as
-  ``KeyboardInterrupt`` / ``EOFError``) must always be a safe answer. Procedures turn "no"
-  into ``Aborted`` unless the question offers an alternative.
-* ``report(progress)``: what is happening now (a step started, a stop was found, ...).
-* ``readout(values)``: live values during a phase that waits for the person (degrees per
-  joint, named keys); called at every poll, so it must be cheap.
-* ``should_stop() -> bool``: polled during live phases; True when the person is done
-  (pressed Enter). An implementation may block until then.
-
-Any callback may raise (``KeyboardInterrupt`` from Ctrl-C above all): the procedures restore
-what they changed on the servos in ``finally`` blocks before the exception goes on.
+"""The seam between a procedure and the person doing it: the ``Interaction`` protocol the
+procedures call instead of a terminal, the ``Progress`` record, and ``Unattended`` (the
+``--auto`` run's). "No" must always be a safe answer (``docs/design.md``, Calibration: the
+procedures).
 """
 
 from __future__ import annotations

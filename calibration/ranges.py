@@ -1,29 +1,6 @@
-"""Step 4, ``range``: the mechanical stops of each joint, and joint limits inside them.
-
-Owns both ways of finding the stops and the limits made from them:
-
-* ``probe_range`` (``--auto``): per joint, with a low PWM Limit (36, EEPROM, so written
-  with torque off) and a slow profile, the joint moves towards each end of the servo's
-  reach until it stalls against the stop: its position stops changing (less than
-  ``stall_ticks`` over ``stall_window_s``) while the goal still lies beyond. It is then
-  held at once (Goal Position := Present Position), so it pushes for at most about the
-  stall window plus one poll (~0.15 s by default, "a few hundred milliseconds" at worst on a
-  slow line). A servo alert (overload) ends the probe with ``HardwareAlert``. Afterwards the
-  joint returns to its zero (or the middle of its stops) and every register changed for the
-  probe (PWM Limit, Min/Max Position Limit, Profile Velocity / Acceleration, torque) is
-  restored, also after an error or Ctrl-C (``servo_io.preserved``).
-* ``record_range`` (``--manual``): torque off on both joints, the person moves each joint
-  to its ends by hand while the extremes are recorded live, Enter to finish.
-
-The joint limits are the stops minus ``margin_deg`` on each side, in the configuration's
-convention (radians, reverse and zero applied), and go to the file and to the servos'
-Min/Max Position Limit (torque off, read back; ticks rounded inwards by
-``JointUnits.tick_range``). Where no stop was met before the end of single-turn reach
-(ticks 0 or 4095), that end counts as the stop (``found`` is false in the record) and the
-result says so in the joint's terms: ``JointRange.unfound`` names the sides (``"min"`` /
-``"max"``; ``SIDE_WORDS`` says which way that is), ``RangeResult.unfound()`` lists them
-all. A joint that met nothing may have been stopped by nothing but its cables; the command
-warns (this module prints nothing).
+"""Step 4, ``range``: the mechanical stops of each joint (probed with a low PWM Limit, or moved
+to by hand) and limits ``margin_deg`` inside them, written to the file and the servos. An
+end where no stop was met is reported, never hidden (``docs/design.md``, Calibration: range).
 """
 
 from __future__ import annotations
@@ -55,7 +32,7 @@ PROBED = (Reg.PWM_LIMIT, Reg.MIN_POSITION_LIMIT, Reg.MAX_POSITION_LIMIT,
           Reg.PROFILE_VELOCITY, Reg.PROFILE_ACCELERATION)
 PWM_FULL_SCALE = 885            # e-manual: PWM Limit (36) range 0..885 (100 %)
 DEFAULT_MARGIN_DEG = 3.0        # limits lie this far inside the stops (--margin-deg)
-# Which way each end of a joint's range is (DESIGN.md: pan + left, tilt + up).
+# Which way each end of a joint's range is (pan + left, tilt + up).
 SIDE_WORDS = {"pan": {"min": "right", "max": "left"}, "tilt": {"min": "down", "max": "up"}}
 
 

@@ -1,17 +1,8 @@
-"""The calibrated head file: the driver's head configuration plus a ``[calibration]`` table.
-
-Owns the calibration record (the date, each servo's serial data and the measurements that
-produced each value of the configuration), reading a head file into (``HeadConfig``,
-record), and writing both back atomically with the previous version kept as ``FILE.bak``.
-
-It does not own the configuration's own keys, their validation or their formatting:
-``neck_driver.config`` does (``HeadConfig.from_dict``, ``dumps_config``), and keeps the
-``[calibration]`` table as an opaque table (``HeadConfig.calibration``) so every loader of
-the stack reads a calibrated file and a re-save keeps the record. What the table holds is
-this module's: plain data (tables of numbers, strings, booleans and dates); each
-procedure's result builds its own part of it.
-
-Layout (one example; every sub-table is present only once its step has run)::
+"""The calibrated head file: the driver's head configuration plus a ``[calibration]`` table
+(the date, each servo's serial data and the measurements behind each value), read as
+(``HeadConfig``, record) and written back atomically with the previous version kept as
+``FILE.bak``. The configuration's own keys are ``neck_driver.config``'s. Layout (each
+sub-table present once its step has run)::
 
     [calibration]
     date = 2025-06-01T10:12:00Z            # last write
@@ -24,11 +15,6 @@ Layout (one example; every sub-table is present only once its step has run)::
     [calibration.pan.range]                # method, stops, margin_deg, min, max, limit ticks
     [calibration.pan.timing]               # excess_s, poll_s, and the moves:
     [[calibration.pan.timing.moves]]       # distance_rad, predicted_s, measured_s, excess_s
-
-Writing: the text is built and validated (parsed back and loaded) before anything touches
-the disk; then a temporary file in the same directory is fsync'ed, the old file is copied
-to ``FILE.bak`` (itself via a temporary and a rename), and the new one renamed over
-``FILE``. A crash or Ctrl-C at any moment leaves either the old or the new file in place.
 """
 
 from __future__ import annotations

@@ -1,16 +1,6 @@
-"""The whole calibration in order, unattended: ``neck calibrate --auto --output FILE``.
-
-Owns the sequence for a head already on one bus with two distinct IDs: setup in place
-(IDs kept, the baud of the template, Return Delay 0, Position mode), zero, direction, range
-(``--auto`` probing), timing and verify (every register check; not the timing moves,
-which were just measured), and the assembly of the calibration record. It
-returns the new configuration and record; it never writes the file (the command does, and
-only when every verify check passed), so an error or Ctrl-C leaves the file untouched.
-
-What an unattended run cannot see, documented: the zero is the pose the head is in when the
-run starts (place it straight ahead and level first), and the directions are the
-template's (``reverse``; recorded with method "assumed"): check them once with
-``neck calibrate direction``. It does not own any single step's logic.
+"""The whole calibration in order, unattended (``neck calibrate --auto --output FILE``), for a
+head already on one bus with two distinct IDs. It returns the configuration and record and
+never writes the file (``docs/design.md``, Calibration: the unattended run).
 """
 
 from __future__ import annotations

@@ -1,25 +1,7 @@
-"""Step 1, ``setup``: from servos at factory settings to two servos with their IDs and baud.
-
-Owns finding servos at any baud rate (a broadcast ping per baud, fastest first), telling
-when several servos answer to the same ID (factory servos all are ID 1), the checks that
-they are supported models, and the assignment of the pan and tilt IDs, the baud rate,
-Return Delay Time 0 and Position mode (Operating Mode 3), each verified by reading back.
-
-It does not own the head configuration file (the command writes one when asked) nor
-anything about joints beyond their IDs: zero, direction and range are later steps.
-
-Two ways through, chosen from what answers:
-
-* two servos with distinct IDs: the person confirms which is pan and which is tilt (lower
-  ID is proposed as pan, or the IDs already asked for), then both are set up in place. When
-  the wanted IDs collide with the present ones (a swap), one servo goes through a free
-  temporary ID, so no two servos ever share an ID and a baud on the line.
-* anything else (one servo, or several answering as one ID): one servo at a time. The
-  person connects only the pan servo, it is set up; then only the tilt servo; then both,
-  and the pair is verified.
-
-Every question can be answered no: the procedure then stops with ``Aborted``. A servo is
-changed only after its own confirmation; its EEPROM is written with torque off.
+"""Step 1, ``setup``: from servos at factory settings to two servos with their IDs, the baud,
+Return Delay 0 and Position mode, each verified by reading back. A servo is changed only
+after its own confirmation, and no two servos ever share an ID and a baud on the line
+(``docs/design.md``, Calibration: setup).
 """
 
 from __future__ import annotations

@@ -1,23 +1,6 @@
-"""Step 5, ``timing``: how much later than the profile's prediction the joints arrive.
-
-Owns the timing measurement: per joint, moves of several sizes (both directions, from the
-middle of the range) made the way the driver makes them (``Neck.move_to``, the head's own
-max_velocity and max_acceleration), the measured arrival, the prediction of
-``neck_driver.profile`` (through the driver's own planner, with no excess), and the excess
-stored per joint as ``timing_excess_s`` for the scheduler.
-
-Arrival is the first poll at which the joint's profile has ended (Moving Status bit 1),
-its Moving flag (122: |velocity| above the Moving Threshold) is clear and it lies within
-``in_position_ticks`` of the goal. Without the profile condition the flag clears during the
-last few tens of milliseconds of deceleration and the next move would start from a moving
-joint. The time is taken halfway between that poll and the previous one, so the error is
-at most half a poll period (5 ms polls by default); each move starts after a short pause at
-rest (``settle_s``). A joint's excess is the largest measured lateness, clipped to
-[0, 1] s (what the configuration accepts): the scheduler should not plan on arrivals that
-come sooner than they do.
-
-It does not own the prediction formulas (``profile``) nor the move planning (``neck``). The
-head is left where it started, and torque as it was found (also after an error or Ctrl-C).
+"""Step 5, ``timing``: how much later than the driver's prediction each joint arrives, stored as
+``timing_excess_s`` (``docs/design.md``, Calibration: timing). The head is left where it
+started, torque as found.
 """
 
 from __future__ import annotations

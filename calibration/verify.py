@@ -1,22 +1,6 @@
-"""Step 6, ``verify``: does the head still match its file?
-
-Owns the comparison of a head with its calibrated configuration file, check by check, each
-reported with what was expected and what was found, so that every difference is named:
-
-* identity: each joint's ID answers at the file's baud, with the file's model, and the
-  serial data of the record (model number, firmware) when the record has them;
-* bus settings: Baud Rate, Return Delay Time 0, Position mode, Drive Mode bit 0 clear
-  (directions live in the file);
-* limits: Min/Max Position Limit are the file's range in ticks (``JointUnits.tick_range``);
-* zero: Homing Offset is the recorded one within ``zero_tolerance_deg``, and the file's
-  zero_offset is the recorded one; optionally (``check_pose``) the person places the head
-  straight and level and each joint must read 0 within the tolerance;
-* timing (``check_timing``): a short measurement (``timing.measure_timing``) whose excess
-  must lie within ``timing_tolerance_s`` of the file's ``timing_excess_s``. It runs only
-  when every other check passed: nothing moves a head that does not match its file.
-
-It changes nothing on the servos except the short timing moves (restored afterwards) and,
-when ``check_pose``, torque off for the pose check (restored too).
+"""Step 6, ``verify``: does the head still match its file? Check by check, each naming what was
+expected and found; the timing moves run only when everything else matched
+(``docs/design.md``, Calibration: verify).
 """
 
 from __future__ import annotations
@@ -73,7 +57,8 @@ def verify_head(bus: DynamixelBus, cfg: HeadConfig, record: dict, clock: Clock,
                 ia: Interaction | None = None, *, zero_tolerance_deg: float = 1.0,
                 timing_tolerance_s: float = 0.03, check_timing: bool = True,
                 check_pose: bool = False) -> list[Check]:
-    """Every check of the module docstring, in order; all ``ok`` means the head matches."""
+    """Every check (``docs/design.md``, Calibration: verify), in order; all ``ok`` means the
+    head matches."""
     checks: list[Check] = []
     tol_ticks = max(1, round(math.radians(zero_tolerance_deg) / RAD_PER_TICK))
     alive: dict[str, ServoIO] = {}

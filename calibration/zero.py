@@ -1,25 +1,6 @@
-"""Step 2, ``zero``: the servo tick at which each joint looks straight ahead and level.
-
-Owns the zero procedure: torque off on both joints, a live readout while the person places
-the head straight and level by hand, their confirmation, then the zero stored on the servo
-when it can be and in the configuration otherwise, and a check by reading back.
-
-Where the zero goes (e-manual, Homing Offset (20): Present = Actual + Homing Offset; in
-single-turn Position mode only offsets within +-1024 take effect):
-
-* ``homing_offset``: when the straight pose lies within 1024 ticks (90 deg) of the servo's
-  centre, Homing Offset := 2048 - actual, so the servo itself reports 2048 there and the
-  configuration's ``zero_offset`` is 0;
-* ``zero_offset``: otherwise Homing Offset := 0 and ``zero_offset`` := actual - 2048 (the
-  driver's software zero, ``neck_driver.units``).
-
-Direction is never handled with Drive Mode bit 0 (the driver applies ``reverse`` in
-software and keeps that bit clear), so a set bit is cleared here first: the zero is then
-measured in the servo's own direction. Min/Max Position Limit move with the zero (they are
-in Present Position ticks): the joint range of the configuration is written again in the
-new frame, clamped to what single-turn Position mode reaches. All of that is EEPROM,
-written with torque off and read back. Torque is left as it was found (a joint that was
-holding holds the new zero pose), also after Ctrl-C, which leaves the servos unchanged.
+"""Step 2, ``zero``: the tick at which each joint looks straight ahead and level, stored in
+Homing Offset where it takes effect, else as the file's ``zero_offset``; the limits are
+rewritten in the new frame (``docs/design.md``, Calibration: zero). Torque ends as found.
 """
 
 from __future__ import annotations

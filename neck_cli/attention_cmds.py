@@ -1,14 +1,9 @@
 """``neck simulate``: run an attention scenario on the emulated head in simulated time.
 
-Owns the command line and the printing of one trial; the trial itself is
-:func:`attention.simulate.simulate`. The ``--policy`` choices come from the policy
-registry, so a policy registered later appears here without a change.
-
     neck simulate SCENARIO --policy {paper,round-robin,scan} [--duration S] [--seed N] [--json]
 
-SCENARIO is a scenario file, or the name of a bundled scene (``exp1``,
-``exp2_one_table``, ``exp2_two_tables``, ``exp2_three_tables``). A bad scenario or
-argument exits 2 with the error on stderr; nothing runs.
+SCENARIO is a scenario file or a bundled scene's name; the ``--policy`` choices come from
+the policy registry. A bad scenario or argument exits 2 before anything runs.
 """
 
 from __future__ import annotations

@@ -1,13 +1,5 @@
-"""``neck calibrate``: the command line over the calibration procedures.
-
-Owns the command line of issue 7: the ``neck calibrate`` parser and its steps' parsers, their
-flags, help texts and argument types. The rest of the command lives beside it:
-``calibrate_steps`` (one function per step and the ``--auto`` run), ``calibrate_session``
-(exit codes, error messages, loading and writing FILE), ``calibrate_terminal`` (the
-terminal side of ``calibration.Interaction``: questions answered with ``input()``, progress
-and live readout lines, "press Enter when done") and ``calibrate_summary`` (the lines
-printed about a result). The procedures themselves (``calibration``) print nothing and know
-nothing of terminals.
+"""``neck calibrate``: the parsers of the steps and of ``--auto``; the steps run in
+``calibrate_steps``. Contracts::
 
     neck calibrate setup     --port URL [--pan-id 1 --tilt-id 2 --baud 1000000] [--config FILE]
     neck calibrate zero      --port URL --config FILE
@@ -17,18 +9,8 @@ nothing of terminals.
     neck calibrate verify    --port URL --config FILE [--check-pose] [--no-timing]
     neck calibrate --port URL --auto --output FILE [--margin-deg 3] [--yes]
 
-Every step but ``setup`` reads FILE (a head configuration file, e.g. written by ``setup
---config FILE`` or ``neck config --default``) and, when it succeeds, writes it back
-atomically with the previous version kept as FILE.bak. A "no", an error or Ctrl-C leave the
-file untouched and the servos as the procedure documents (restored; torque as found).
-When ``range --auto`` (or ``--auto``) meets no stop at an end of a joint (it ran to the
-end of the servo's own range), its summary ends with a ``WARNING`` line naming the joint
-and the direction: that limit is the servo's range end minus the margin, not a stop.
-``--port`` defaults to ``$NECK_PORT``. On ``fake://NAME`` buses that run on a simulated
-clock the procedures use that clock, so an emulated calibration takes no wall time.
-
-Exit codes: 0 done (verify: every check passed), 1 failed, aborted or a check failed,
-2 bad usage or a bad file, 130 interrupted.
+Every step but ``setup`` reads FILE and writes it back only when it succeeds (atomically,
+the previous version kept as FILE.bak); a "no", an error or Ctrl-C leave it untouched.
 """
 
 from __future__ import annotations

@@ -1,11 +1,6 @@
-"""How a ``neck calibrate`` step runs: its exit codes, its error messages, its session.
-
-Owns the exit codes, the ``neck calibrate STEP: ...`` error line, ``guarded`` (the stack's
-errors, "no" and Ctrl-C turned into messages and exit codes), the port check, opening the
-bus a head file describes, and ``step_session``: load FILE, open the bus, run the step's
-work, write FILE back when it returns. It does not own the command line
-(``neck_cli.calibrate_cmds``), what each step does and prints (``calibrate_steps``,
-``calibrate_summary``) or the prompts (``calibrate_terminal``).
+"""How a ``neck calibrate`` step runs: the ``neck calibrate STEP: ...`` error line, the guard
+in a step's words, opening the bus a head file describes, and ``step_session`` (load FILE,
+run the step's work, write FILE back only when it returns).
 """
 
 from __future__ import annotations

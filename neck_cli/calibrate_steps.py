@@ -1,11 +1,6 @@
-"""The ``neck calibrate`` commands, one function per step and one for ``--auto``.
-
-Owns ``run_setup``, ``run_zero``, ``run_direction``, ``run_range``, ``run_timing``,
-``run_verify`` and ``run_all``: each calls its procedure from ``calibration``, stamps the
-result into the record, prints its summary and returns the exit code. It does not own the
-command line (``neck_cli.calibrate_cmds``), the session around a step - exit codes, error
-messages, loading and writing FILE (``calibrate_session``) - the wording of the summaries
-(``calibrate_summary``) or the prompts (``calibrate_terminal``).
+"""One function per ``neck calibrate`` step and one for ``--auto``: each runs its procedure
+from ``calibration``, stamps the result into the record, prints its summary and returns
+the exit code.
 """
 
 from __future__ import annotations

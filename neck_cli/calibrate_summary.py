@@ -1,10 +1,6 @@
-"""The lines ``neck calibrate`` prints about a result: summaries and warnings.
-
-Owns the wording of what a step reports when its procedure returns (one line per joint or
-check, "wrote FILE", the verify verdict, the ``--auto`` run's joint summary) and the
-``WARNING`` lines for a joint end where range probing met no stop. Each function returns
-text; it does not print, run a procedure or touch a file (``calibrate_steps`` does, and
-prints these lines).
+"""The lines ``neck calibrate`` prints about a result: one per joint or check, "wrote FILE",
+the verify verdict, and the ``WARNING`` lines for a joint end where probing met no stop.
+Each function returns text; the steps print it.
 """
 
 from __future__ import annotations

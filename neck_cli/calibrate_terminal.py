@@ -1,11 +1,6 @@
-"""The terminal side of ``calibration.Interaction`` for ``neck calibrate``.
-
-Owns ``TerminalInteraction``: questions answered with ``input()`` (anything but y/yes is
-no; end of input is no), progress lines, a live readout line (rewritten in place on a
-terminal), and "press Enter when done". It does not own the command line, the sessions
-that run a step, or the summaries printed after one (``neck_cli.calibrate_cmds``,
-``calibrate_session``, ``calibrate_summary``); the procedures it answers for
-(``calibration``) print nothing and know nothing of terminals.
+"""The terminal side of ``calibration.Interaction``: questions answered with ``input()``
+(anything but y/yes is no, and so is end of input), progress lines, a live readout line
+rewritten in place on a terminal, and "press Enter when done".
 """
 
 from __future__ import annotations

@@ -1,9 +1,6 @@
-"""Helpers shared by the command modules.
-
-Owns only what several commands need alike (the clock of a port, the ``--port`` option and its check,
-connecting a ``Neck`` on a port, the argparse types of ``--baud`` and of bounded numbers, a
-shared-graph configuration error in the words of the command line); each command's own
-behaviour stays in its module.
+"""What several commands need alike: the ``--port`` option and its check, connecting a
+``Neck``, the argparse types of ``--baud`` and of bounded numbers, and a shared-graph
+configuration error in the command line's words.
 """
 
 from __future__ import annotations

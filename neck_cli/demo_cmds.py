@@ -1,20 +1,9 @@
-"""``neck demo``: the paper's experiments on the emulated head, its Table 1, figures and JSON.
-
-Owns the command line, the progress lines (stderr), the Table-1-shaped printout (stdout)
-and writing the output directory. The trials are :func:`attention.experiments.run_grid`
-(experiment 1 and experiment 2 with one, two and three tables, each with the ``paper``,
-``round-robin``, ``scan`` and ``coverage`` policies, the whole stack on ``fake://`` in
-simulated time); the figures are :func:`attention.figures.write_figures`.
+"""``neck demo``: the paper's experiments on the emulated head; a table in the shape of its
+Table 1, the figures and ``results.json``.
 
     neck demo [--out DIR] [--duration S | --quick] [--jobs N] [--seed N]
 
-Writes into DIR (default ``./neck-demo``): ``results.json`` (every number of the table,
-the lower bounds with their phases, and the series behind the figures) and the PNG
-figures (``fig6_fovea_fraction.png``, ``fig7_epoch_time.png``, ``fig8_epoch_rotation.png``,
-``table1_unattended.png``, ``scene_*.png``). Exit 0 on success, 1 if the directory cannot
-be written after all, 2 on bad arguments - among them an ``--out`` that is not a directory
-and cannot be made one (an existing file, or a file where a parent should be) or that is
-not writable - checked before any trial runs.
+An ``--out`` that cannot be a writable directory is exit 2, checked before any trial runs.
 """
 
 from __future__ import annotations

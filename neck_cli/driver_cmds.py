@@ -1,6 +1,5 @@
-"""Driver commands: ``neck scan``, ``neck look``, ``neck monitor``, ``neck doctor``, ``neck config``.
-
-Contracts::
+"""The driver commands' parsers, and ``neck scan``, ``look`` and ``monitor`` (``doctor`` and
+``config`` are ``driver_doctor`` and ``driver_config``). Contracts::
 
     neck scan    --port URL [--baud BAUD | --all-bauds] [--json]
     neck look    --port URL --pan RAD --tilt RAD [--config FILE] [--wait] [--json]
@@ -8,25 +7,7 @@ Contracts::
     neck doctor  --port URL [--config FILE] [--strict]
     neck config  --default | --check FILE | --apply --port URL [--config FILE]
 
-``--port`` defaults to ``$NECK_PORT``; any pyserial URL works (``fake://demo``, the path
-``neck emulate`` prints, ``/dev/ttyUSB0``, ``spy://...``). On a ``fake://`` bus that runs on
-a simulated clock the commands use that clock. Exit codes: 0 ok, 1 runtime or hardware
-failure, 2 bad usage or input (nothing is moved then).
-
-``neck doctor`` exits 0 only when every check passes: any EEPROM setting of the servos that
-differs from the configuration (position limits, Velocity Limit, Drive Mode, ...) is a
-failed check. ``--strict`` also fails the warnings (a Status Return Level other than 2,
-which any connect resets). Each fix it prints is a complete command with the ``--port``
-and ``--config`` it checked; EEPROM differences are fixed by ``neck config --apply``, which
-connects, writes the configuration's EEPROM settings (torque off only while writing, read
-back to verify) and exits with the head where it was: a joint with torque on gets it back
-holding its present position, and one with torque on outside the file's range is refused
-(exit 1) before anything is written.
-
-Only parsing, validation and printing live here and beside it; the work is ``neck_driver``'s.
-This module owns the five parsers and ``scan``, ``look`` and ``monitor``; ``neck doctor`` is
-``driver_doctor``, ``neck config`` is ``driver_config``, and what the commands share (exit
-codes, errors, port, file, connect) is ``driver_session``.
+Bad input is checked before the port is opened: nothing moves on it (exit 2).
 """
 
 from __future__ import annotations

@@ -1,15 +1,6 @@
-"""``neck config``: print the demo head's file, validate a file, or apply one to the servos.
-
-Owns ``--default`` (print), ``--check FILE`` (validate) and ``--apply`` (connect, write the
-EEPROM settings that differ, report them). ``--apply`` leaves the head where it is: torque is
-off only while writing, and a joint that had it on gets it back holding its present position
-(a hold goal there, no other; one found holding outside its limits is brought back to the
-nearest). A joint with torque on whose present position is outside the file's range is
-refused by the driver (``OutsideLimits``, exit 1) before anything is written: it would be
-left holding outside its new limits (when only the write shows it, it is left limp, the
-settings written, also ``OutsideLimits``). It does not own its parser
-(``neck_cli.driver_cmds``) or the port, file and error handling it shares with the other
-driver commands (``driver_session``); the work is ``neck_driver``'s.
+"""``neck config``: print the demo head's file (``--default``), validate one (``--check``), or
+apply one to the servos (``--apply``), which leaves the head where it was: torque is off
+only while writing (``docs/design.md``, Driver: applying a configuration).
 """
 
 from __future__ import annotations

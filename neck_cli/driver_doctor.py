@@ -1,10 +1,6 @@
-"""``neck doctor``: diagnose the port, the bus and the servos, and say how to fix each problem.
-
-Owns the doctor's checks (port access, latency timer, baud, the servos and their models,
-EEPROM settings against the configuration, Status Return Level, alerts, voltage,
-temperature), its ``[ OK ]``/``[WARN]``/``[FAIL]`` report and the fix commands it prints.
-It does not own its parser (``neck_cli.driver_cmds``) or the port, file and error handling
-it shares with the other driver commands (``driver_session``); the work is ``neck_driver``'s.
+"""``neck doctor``: check the port, the bus and the servos, and print a complete command that
+fixes each problem. EEPROM settings that differ from the configuration fail, never warn
+(``docs/design.md``, Command line: neck doctor).
 """
 
 from __future__ import annotations

@@ -1,29 +1,12 @@
 """``neck emulate``: serve emulated servos on a pseudo-terminal until SIGINT or SIGTERM.
 
-Contract: ``neck emulate [--servo ID=MODEL[,stops=LO:HI]]... [--baud BAUD] [--corrupt P]
-[--drop P] [--seed N] [--return-delay N] [--control]`` prints the pty device path alone on
-the first line of stdout, flushes, serves in real time, and exits 0 on SIGINT or SIGTERM. A
-bad flag is exit code 2. The default is ``--servo 1=xl430-w250 --servo 2=xl430-w250`` at
-1000000 baud. Every emulated servo gets Return Delay Time 0 unless ``--return-delay`` says
-otherwise (like ``fake://demo``); ``stops`` are hard stops in radians from the servo's
-centre (tick 2048).
+    neck emulate [--servo ID=MODEL[,stops=LO:HI]]... [--baud BAUD] [--corrupt P] [--drop P]
+                 [--seed N] [--return-delay N] [--control]
 
-``--control`` (optional): while it serves, fault-injection commands are read from stdin,
-one per line, and each is answered by one line on stdout (``ok COMMAND`` or ``error
-MESSAGE``, flushed), after the path line; for example
-``printf 'sleep 5\nalert 1 overload\n' | neck emulate --control``. The commands are
-``neck_driver.fake.control``'s grammar, which has them in full; ``neck emulate --help``
-lists them from it (``control_epilog``).
-
-A bad command changes nothing and never stops the emulator; EOF on stdin does not stop it
-either (only a signal does). A signal answers a ``sleep`` in progress with ``error sleep
-interrupted after X s`` and leaves the lines not yet read unanswered. Without
-``--control`` stdin is not read. The reader is a thread of its own that polls stdin with
-``select`` (so it sees the stop a signal sets); the commands take the bus lock, so they
-are safe against the pty bridge's serving thread.
-
-Only parsing, validation, the control reader and printing live here; the bus is
-``neck_driver.fake``.
+The pty path goes alone on stdout's first line. Defaults: two XL430-W250 (IDs 1, 2) at 1
+Mbps with Return Delay 0. ``--control`` reads ``neck_driver.fake.control``'s fault commands
+from stdin, one reply line each; a bad one never stops the emulator (``docs/design.md``,
+Command line: neck emulate --control).
 """
 
 from __future__ import annotations

@@ -1,37 +1,12 @@
 """``neck kg serve`` and ``neck kg dump``: a replica of the shared graph, and a look at one.
 
-Contracts::
-
     neck kg serve [SCENARIO] [--name NAME] [--listen EP]... [--connect EP]... [--scouting]
                   [--zenoh-config FILE] [--allow-remote]
     neck kg dump --connect ENDPOINT [--json] [--name NAME] [--timeout S] [--zenoh-config FILE]
 
-``serve`` holds a replica of the graph ``NAME`` (default ``neck``), optionally seeded with
-the ``[[nodes]]`` and ``[[edges]]`` of SCENARIO, which is one of two kinds of file:
-
-- a kg graph file (what :func:`kg.save_graph` writes): a TOML file whose top-level keys
-  are all among ``schema``, ``nodes`` and ``edges``, read by :func:`kg.load_graph`;
-- a scenario: any other file, or the name of a bundled scene, as for ``neck simulate``;
-  it is read and validated whole by the same loader
-  (:func:`attention.scenario.load_scenario`), so a scenario ``simulate`` refuses is
-  refused here (exit 2); its events, head and clients are checked but not run.
-
-The rule is the file's top-level keys: a scenario needs ``duration`` and ``robot``, which
-a graph file never has. An error says which kind the file was read as and that these two
-are accepted. ``serve`` prints the endpoint peers connect to alone on the first line of
-stdout, flushes, and serves until SIGINT or SIGTERM (exit 0). That endpoint, and the list
-on stderr, are where this process really listens (as Zenoh reports it): the default port
-held by another ``serve`` is not among them; a replica that listens nowhere exits 1
-before it seeds anything. Without ``--listen`` and ``--connect`` it uses the
-zero-configuration defaults (loopback only; see :mod:`kg.replicated.config`).
-``dump`` joins the graph through ENDPOINT, prints what that peer holds - readable by
-default, with ``--json`` one JSON object, the graph's ``to_dict()`` - and leaves.
-
-Exit codes: 0 success; 1 the network failed (no peer answered, Zenoh could not start, the
-replica listens nowhere, SCENARIO conflicts with the graph the peers hold); 2 bad usage or
-input (a flag, an endpoint, a scenario or graph file), before anything is published.
-
-Only parsing and printing live here; the replica is :class:`kg.replicated.ReplicatedGraph`.
+``serve`` prints the endpoint peers connect to alone on stdout's first line; a network
+failure is exit 1, bad input exit 2 before anything is published (``docs/design.md``,
+Command line: neck kg serve and neck kg dump).
 """
 
 from __future__ import annotations

@@ -1,19 +1,7 @@
-"""Entry point of the ``neck`` console script: builds the parser from the command modules.
-
-Exit codes: 0 success, 1 runtime failure (hardware, communication), 2 bad usage or input,
-130 interrupted (Ctrl-C), 141 stdout closed by its reader (``neck monitor | head -1``):
-128 + SIGPIPE, what a shell shows for a program that SIGPIPE ended, so that ``pipefail``
-scripts see it, but quietly - no traceback, no "Exception ignored" at exit. The command
-unwinds as from any exception (``finally`` blocks close the port; a head keeps its last
-goal), which is why SIGPIPE is not simply restored to its default (that kills the process
-wherever it is).
-
-Only a broken stdout is 141. A ``BrokenPipeError`` counts as stdout's when flushing stdout
-fails with it too (output was still pending for the closed pipe), or when stdout's
-descriptor polls as failed (POLLERR/POLLHUP: Linux sets POLLERR on a pipe's write end
-once its reader is gone; without ``select.poll``, when the error names no file). Any other
-(a FIFO given as an output file, a socket) is a runtime failure: ``neck: ...`` on stderr,
-exit 1.
+"""Entry point of the ``neck`` console script: builds the parser from the command modules and
+runs the command under the one guard of ``exits``. A stdout closed by its reader exits 141
+quietly, any other broken pipe is a failure (``docs/design.md``, Command line: pipes and
+signals).
 """
 
 from __future__ import annotations
@@ -97,8 +85,8 @@ def _command_parser(parser: argparse.ArgumentParser,
 
 
 def _stdout_broken(exc: BrokenPipeError) -> bool:
-    """Whether ``exc`` is stdout's (module docstring): its flush fails the same way, or its
-    descriptor polls as failed."""
+    """Whether ``exc`` is stdout's: its flush fails the same way, or its descriptor polls as
+    failed (``docs/design.md``, Command line: pipes and signals)."""
     try:
         sys.stdout.flush()
     except BrokenPipeError:

@@ -1,56 +1,11 @@
-"""``neck run``: run an attention scenario in real time on a head (a contract).
+"""``neck run``: run an attention scenario in real time on a head.
 
     neck run SCENARIO --port URL [--config FILE] [--policy NAME] [--duration S] [--json]
              [--kg-name NAME [--kg-listen EP]... [--kg-connect EP]... [--kg-scouting]
                              [--kg-allow-remote] [--kg-config FILE]]
 
-SCENARIO is a scenario file (or a bundled scene's name, as for ``neck simulate``); its
-events fire at their wall-clock times from the start, on the real clock. ``--port``
-defaults to ``$NECK_PORT``; any pyserial URL works: a U2D2 (``/dev/ttyUSB0``), the path
-``neck emulate`` prints, ``fake://demo`` (a ``fake://`` bus on a simulated clock runs on
-that clock, as fast as it can). ``--config`` is the head file; without it the scenario's
-``[head]``, else the built-in demo head. ``--duration`` defaults to the scenario's.
-
-While it runs, stderr shows a live status line - time, current target, points, max
-unattended so far, alerts, retries - when stderr is a terminal; otherwise a plain status
-line every ``PLAIN_EVERY_S`` seconds. Warnings (a failed transaction, an alert and what the
-policy did, a disabled client) go to stderr as they happen.
-
-At the end, on Ctrl-C (SIGINT) or on SIGTERM the loop stops at its next tick, the head
-goes to rest as configured (the head file's ``rest`` pose, else it holds), and stdout gets
-the same summary as ``neck simulate`` - with ``--json`` the same JSON object, plus
-``faults`` (bus and fault counters of this run), ``alerts``, ``client_errors``,
-``stopped`` (``duration``, ``SIGINT``, ``SIGTERM`` or ``fault``), ``error`` and ``clock``.
-
-Exit codes: 0 the run ended cleanly - its duration was reached, or Ctrl-C / SIGTERM
-stopped it and the head was brought to rest (an interrupted run is not a failure);
-1 a runtime failure: the head cannot be reached, a servo or the adapter vanished, an
-alert the fault policy does not recover from (the summary is still printed, with
-``error``); 2 bad input - a bad scenario, head file or flag - and nothing has moved.
-
-A graph shared across processes (optional; the flags above are unchanged by it). With
-``--kg-name NAME`` the attention system runs on a Zenoh-replicated graph
-(:class:`kg.replicated.ReplicatedGraph`, key prefix NAME) instead of an in-process one,
-so planners in other processes or on other machines write its ``want_see`` edges and
-transforms. ``--kg-listen`` / ``--kg-connect`` (repeatable) are Zenoh endpoints; with
-neither, the zero-configuration defaults of :mod:`kg.replicated.config` (loopback only).
-``--kg-scouting`` turns on multicast scouting, ``--kg-allow-remote`` permits a
-non-loopback listen endpoint, ``--kg-config`` is a Zenoh JSON5 file applied first
-(authentication, TLS, ``access_control``). The replica joins its peers first; then the
-scenario's ``[[nodes]]`` and ``[[edges]]`` seed the shared graph *only if it is empty*
-(nobody holds it yet): a graph someone already holds is the truth, so a robot that
-restarts does not bring back the ``want_see`` edges a planner removed, nor move frames
-back to where the file had them. The scenario's events are applied to the shared graph at
-their times (one the shared graph refuses ends the run, exit 1). At the start, stderr gets
-one line ``neck run: graph NAME at ENDPOINT (replica ID; N nodes, M edges; seeded from the
-scenario | as the peers hold it)`` - the endpoint a planner connects to - and the
-``--json`` object gets ``kg`` (``name``, ``endpoint``, ``endpoints``, ``replica``,
-``seeded``, ``peers`` at the end). A ``--kg-*`` flag without ``--kg-name``, a bad name or
-endpoint, a non-loopback listen without ``--kg-allow-remote``, a missing config file or
-Zenoh not installed exit 2 before anything moves; a Zenoh session that cannot open exits 1.
-
-Only parsing, the console and printing live here; the run is
-:class:`attention.system.AttentionSystem`, the fault policy :mod:`attention.faults`.
+Ctrl-C or SIGTERM stop it at its next tick and bring the head to rest, a clean end (exit
+0); bad input is exit 2 before anything moves (``docs/design.md``, Command line: neck run).
 """
 
 from __future__ import annotations

@@ -1,14 +1,10 @@
 """neck_driver: everything that touches the serial line and the Dynamixel servos.
 
-Layers, bottom up: ``protocol`` (pure Protocol 2.0 codec), ``control_table`` (registers as
-data), ``units`` and ``profile`` (SI conversions and move timing), ``port`` and ``bus`` (the
-only modules that import ``dynamixel_sdk`` and ``serial``; ``bus`` builds on the SDK-free
-``registers``, ``status`` and ``retries``), and ``neck`` (two joints in SI units; built on
-``configure``, ``motion``, ``recovery``, ``joints`` and ``state``). ``fake`` is the
-emulator, an independent model of the servo side.
-
-The public names below are loaded on first use, so ``import neck_driver`` (and the emulator,
-which imports its siblings) stays light and never imports the SDK or pyserial by itself.
+Bottom up: ``protocol``, ``control_table``, ``units``, ``profile``, ``trajectory`` and
+``moves`` are pure; ``port`` and ``bus`` are the only modules that import ``dynamixel_sdk``
+and ``serial``; ``neck`` is the head in SI units (``docs/design.md``, Driver: layers and
+owners). ``fake`` is the emulator, an independent model of the servo side. The public names
+below load on first use, so ``import neck_driver`` never imports the SDK or pyserial.
 """
 
 from __future__ import annotations

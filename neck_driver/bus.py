@@ -1,12 +1,10 @@
 """DynamixelBus: typed, snake_case Protocol 2.0 transactions over the SDK's PacketHandler.
 
-Every transaction is one attempt (``_*_once``) that raises for what went wrong, retried by
-``retries.retried`` when the status was missing or malformed; ``_raise_for`` is the one
-place where SDK result codes become exceptions. A status with the Alert bit is data plus an
-alert: after the transaction the bus reads Hardware Error Status once to decode it
-(``alerts``, ``on_alert``; ``raise_alerts`` raises ``HardwareAlert`` instead). Sync reads
-collect each servo's status with the SDK's ``readRx``, which keeps the error byte the SDK's
-GroupSyncRead throws away. Vendor camelCase stays here and in ``port``.
+Each transaction is one attempt (``_*_once``) that raises for what went wrong, retried when
+the status was missing or malformed; ``_raise_for`` is the one place where SDK result codes
+become exceptions. An alert is data plus an alert: after the transaction Hardware Error
+Status is read once to decode it (``docs/design.md``, Driver: the bus). Vendor camelCase
+stays here and in ``port``.
 """
 
 from __future__ import annotations

@@ -1,10 +1,8 @@
 """Clocks: the one seam through which every component waits and timestamps.
 
-Owns the ``Clock`` interface, the real clock (``time.monotonic`` and ``time.sleep``) and the
-simulated clock that advances instantly when slept on. The emulator's motion model reads the
-same clock as the driver and the attention server, so a two-minute experiment runs in well
-under a second and deterministically. It does not own scheduling: components just call
-``now()`` and ``sleep()``.
+A real clock sleeps; a simulated one advances at once when slept on, and the emulator's
+motion reads the same clock, so a two-minute experiment runs in well under a second,
+deterministically. Components call ``now()`` and ``sleep()``, nothing else.
 """
 
 from __future__ import annotations

@@ -1,20 +1,15 @@
 """The head configuration: a TOML file shared by the driver, calibration and attention.
 
-Owns: the frozen dataclasses of the file (``HeadConfig``, ``JointConfig``, ``BusConfig``,
-``Geometry``, ``CameraConfig``), their validation (every field, with the dotted key path in
-the ``ConfigError`` and the allowed values in its message), loading, atomic saving, and the
-built-in demo head (``default_config``).
-
-It does not talk to servos: ``neck`` applies a configuration, ``calibration`` measures one.
-
-File format (schema 1)::
+Frozen dataclasses of the file, each field validated on construction (``ConfigError`` with
+the dotted key and the allowed values), loading, atomic saving and the built-in demo head.
+The format (schema 1)::
 
     schema = 1
 
     [pan]                       # and [tilt], same keys
     id = 1                      # Dynamixel ID, 0..252
     model = "xl430-w250"        # or "xm430-w350"
-    min = -1.9                  # joint range, radians (pan + left, tilt + up; DESIGN.md)
+    min = -1.9                  # joint range, radians (pan + left, tilt + up)
     max = 1.9
     max_velocity = 2.0          # rad/s, also written to Velocity Limit (44)
     max_acceleration = 8.0      # rad/s^2
@@ -36,15 +31,14 @@ File format (schema 1)::
     [camera]
     hfov_deg = 58.0
     vfov_deg = 45.0
-    fovea = 0.5                 # fraction of the image (paper: the central half)
+    fovea = 0.5                 # fraction of the image (the paper: the central half)
 
     [rest]                      # optional; absent means "hold where you are"
     pan = 0.0
     tilt = 0.0
 
-    [calibration]               # optional; written by `neck calibrate` (calibration.record):
-    date = 2025-06-01T10:12:00Z # the date, the servos' serial data and the measurements.
-                                # Kept as it is (a table), validated by calibration.record.
+    [calibration]               # optional, written by `neck calibrate`; kept as a table,
+    date = 2025-06-01T10:12:00Z # validated by calibration.record
 """
 
 from __future__ import annotations
@@ -70,7 +64,7 @@ from .units import (
 
 SCHEMA_VERSION = 1
 JOINTS = ("pan", "tilt")
-# The Python SDK refuses 4.5 Mbps (reference/dynamixel.md), so it is not offered.
+# The Python SDK refuses 4.5 Mbps, so it is not offered.
 ALLOWED_BAUDS = tuple(sorted(b for b in BAUD_CODES if b != 4_500_000))
 
 

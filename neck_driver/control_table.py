@@ -1,17 +1,10 @@
 """Control tables as data: every register of the supported servos, per model number.
 
-Owns: the ``Reg`` names (constants used everywhere instead of strings), the ``Register``
-record (address, size, sign, access, EEPROM or RAM, static range, factory default), the
-``ControlTable`` of each supported model, and the model number / name maps.
-
-Addresses and sizes come from the control-table data files shipped in the dynamixel-sdk
-wheel (``dynamixel_easy_sdk/control_table/*.model``), read as data and never imported as
-code, so the emulator stays independent of the SDK's logic. What those files lack (access,
-EEPROM flag, ranges, defaults, sign) is added here from the ROBOTIS e-manual. If the files
-are missing, the built-in addresses below are used; a test checks both agree.
-
-It does not own behaviour: which writes a servo refuses at run time (EEPROM lock, limits
-that depend on other registers) is the emulator's job, and unit conversion is ``units``'.
+Addresses and sizes come from the control-table files shipped in the dynamixel-sdk wheel,
+read as data and never imported as code, so the emulator stays independent of the SDK;
+access, EEPROM flag, ranges, defaults and sign come from the ROBOTIS e-manual. Without the
+files the built-in addresses are used; a test checks both agree. Behaviour (what a servo
+refuses at run time) is the emulator's, not this module's.
 """
 
 from __future__ import annotations

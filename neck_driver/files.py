@@ -1,10 +1,8 @@
-"""Files people edit: atomic text writes and TOML reads with errors that name the file.
+"""Files people edit: atomic text writes and TOML reads whose errors name the file.
 
-Owns the one way the driver and calibration write files (a temporary file in the same
-directory, fsync, then ``os.replace``, optionally keeping the previous version as
-``FILE.bak``) and read TOML (``ConfigError`` with the path on a missing or malformed file).
-A process killed at any moment leaves either the old or the new complete file. It does not
-own schemas: validation of the data is the caller's (``config``, ``calibration.record``).
+A write goes to a temporary file in the same directory, is fsync'ed and renamed over the
+target (optionally keeping the previous version as ``FILE.bak``), so a process killed at
+any moment leaves the old or the new complete file. Validating the data is the caller's.
 ``kg`` has its own copy of the write because it must not import the driver.
 """
 

@@ -1,39 +1,9 @@
-"""Planning a move of both joints: the profile registers each gets and when both arrive.
+"""Planning a move of both joints: the profile registers each gets, and when both arrive.
 
-Owns the choice of Profile Acceleration / Profile Velocity for a two-joint move under the
-velocity-based or time-based profile, given each joint's caps and distance, an optional peak
-velocity or duration, and the predicted arrival (the slower joint plus its timing excess).
-Checks the velocity and duration asked for (``LimitError``, nothing sent). Pure: no bus, no
-clock; ``neck`` calls it for ``move_to`` and ``predict_move_time``.
-
-Both joints arrive together:
-
-* velocity-based: the joint that needs longer at its caps keeps (V, A); the other gets V and
-  A scaled by the distance ratio (``profile.synchronize_velocity_based``: the same
-  normalised trajectory, a straight line in joint space), or, if that would exceed its own
-  caps, the registers that make it take the same time;
-* time-based: both get the same t3; t1 is the shortest that keeps each joint's acceleration
-  within max_acceleration.
-
-Resolution: velocity-based registers are whole units (0.024 rad/s, 0.37 rad/s^2), so a
-short move that must be slow (a Profile Velocity of a few units) can only be timed to within
-t1 = 64 V / A with A >= 1, i.e. some percent; the arrival returned is always that of the
-registers actually written, never the one asked for. Time-based profiles time to 1 ms.
-
-A joint still moving when the goal changes (``plan``'s ``speed``): the servo re-plans from
-its present velocity at the *new* Profile Acceleration, braking first if it moves away from
-the goal or too fast to stop before it (``profile``'s module docstring). Scaling that
-joint's acceleration down to synchronise it would make it brake gently from full speed and
-swing far past its goal (past the joint limits, seconds late). So a moving joint always
-gets its max_acceleration: velocity-based A = a_cap and V = the velocity asked for (default
-max_velocity); time-based the (t1, t3) whose derived acceleration D / ((t3 - t1) t1) is
-max_acceleration (rounded up, to brake no softer; t1 = 0, a dead stop, when the goal is
-a few thousandths of a tick away) and peak D / (t3 - t1) the velocity asked for. Braking at
-least as hard as any profile we wrote, it stops within the span of where it was going and
-where it is sent. Its arrival is that of the re-planned profile (braking included), not the
-from-rest formula. Joints at rest are planned as before and, if the moving joints arrive
-later, stretched to arrive with them; moving joints are not synchronised with each other (a
-duration asks each to arrive at that time, slowing its peak speed, never its acceleration).
+Given each joint's caps and distance and an optional peak velocity or duration (checked:
+``LimitError``, nothing sent), both joints arrive together; a joint still moving when the
+goal changes always gets its max_acceleration, so it never brakes softer than the profile
+it was on (``docs/design.md``, Driver: moves of both joints). Pure: no bus, no clock.
 """
 
 from __future__ import annotations

@@ -1,31 +1,10 @@
 """The serial port: the only place that opens one.
 
-Owns ``NeckPort``, a subclass of the SDK's ``PortHandler`` that
-
-* opens any pyserial URL with ``serial.serial_for_url``: device paths, ``spy://``,
-  ``socket://``, ``hwgrep://``, ``loop://`` and our ``fake://NAME`` (the package
-  ``neck_driver.fake`` is registered in ``serial.protocol_handler_packages`` here, by name:
-  the emulator is imported by pyserial only when a ``fake://`` URL is opened);
-* replaces the SDK's busy-wait. The SDK's packet handler polls ``readPort`` on a port opened
-  with ``timeout=0`` until ``isPacketTimeout()``, and pads every timeout with 2 x 16 ms
-  (``LATENCY_TIMER * 2 + 2``). Here ``readPort`` blocks in the OS (select) until the bytes
-  are there or the packet deadline passes, so waiting costs next to no CPU, and the deadline
-  is what the reply really needs: the bytes on the wire at 10 bits a byte (8N1), the Return
-  Delay Time of each expected reply (register 9, 2 us a unit), the USB latency (the FTDI
-  latency timer from sysfs for ttyUSB devices, else ``latency_ms``) and a small margin for
-  the servo's processing and host scheduling, plus the bytes of an earlier packet without a
-  reply (a Sync Write) that are still being sent; all on ``time.monotonic()``;
-* guards each transaction with a real ``threading.RLock`` (``transaction()``), released in
-  ``finally`` even when an exception interrupts it. The SDK's ``is_using`` flag is not a lock
-  and stays set after an exception ("port is in use" until restart); we clear it there too;
-* turns failures to open into ``PortError`` with the reason and the fix, and a port that
-  fails while in use (an unplugged adapter: pyserial's ``SerialException``, an ``OSError``
-  or a ``termios.error`` from the dead descriptor) into ``PortError`` with reason
-  ``"disconnected"``, so the layers above see one error tree.
-
-It does not own packets or retries (``bus``) and never sleeps on the simulated clock: its
-deadlines are about a real line. The emulator answers a ``fake://`` read at once when the
-bus runs on a simulated clock, and a short read marks the packet as timed out.
+``NeckPort`` is the SDK's ``PortHandler`` over ``serial.serial_for_url`` (device paths,
+``spy://``, ``socket://``, ``fake://NAME``, ...) with blocking reads whose deadline is what
+the reply needs (wire time, Return Delay, USB latency) instead of the SDK's spinning, a
+real lock around each transaction released in ``finally``, and every failure a
+``PortError``. It reports the clock its line runs on (``docs/design.md``, Driver: the port).
 """
 
 from __future__ import annotations

@@ -1,10 +1,7 @@
-"""Dynamixel Protocol 2.0 framing, as pure functions and frozen dataclasses.
-
-Owns: the CRC-16 of the e-manual, byte stuffing, encoding of instruction and status packets,
-the status error byte (alert flag + error number), the Fast Sync Read reply layout, and a
-streaming decoder that turns arbitrary chunks of bytes into whole packets or typed decode
-errors. It does no I/O and knows nothing of registers, servos or ports: the emulator uses it
-to speak the servo side, tests use it to check bytes on the wire.
+"""Dynamixel Protocol 2.0 framing as pure functions and frozen dataclasses: the CRC-16, byte
+stuffing, instruction and status packets, the status error byte and a streaming decoder
+that turns arbitrary chunks into whole packets or typed decode errors. No I/O: the emulator
+speaks the servo side with it, tests check bytes on the wire with it.
 
 Packet layout (e-manual, Protocol 2.0)::
 

@@ -1,10 +1,5 @@
-"""What a state read returns: ``JointState``, ``NeckState`` and the layout of the state block.
-
-Owns the two public records of ``Neck.state()`` (SI units, plus the raw ticks and Moving
-Status) and the byte layout of the contiguous block 122..146 that one Sync Read fetches.
-
-It does not read the bus or convert units (``neck`` does the read, ``units`` the
-arithmetic), nor keep the motion record a read updates (``joints``).
+"""What a state read returns (``JointState``, ``NeckState``: SI units plus the raw ticks and
+Moving Status) and the layout of the block 122..146 one Sync Read fetches.
 """
 
 from __future__ import annotations

@@ -1,31 +1,9 @@
-"""Unit conversions between the servo's register units and SI, for one joint.
+"""Unit conversions between a servo's register units and SI, for one joint.
 
-Owns: position ticks <-> radians (with the joint's direction and zero), velocity units
-(0.229 rev/min) <-> rad/s, acceleration units (214.577 rev/min^2) <-> rad/s^2, load,
-voltage and temperature scaling, and the ``JointUnits`` record that bundles a joint's
-direction and zero so that ``neck`` converts without knowing the arithmetic.
-
-It does not own limits (``neck`` checks them, ``config`` stores them) nor profile timing
-(``profile``). Nothing here touches the bus.
-
-Conventions (DESIGN.md "Units and conventions"):
-
-* A joint angle ``q`` (radians) is zero at tick ``CENTER_TICK + zero_offset`` and grows
-  with the ticks unless ``reverse`` is set::
-
-      q     = s * (ticks - CENTER_TICK - zero_offset) * RAD_PER_TICK     s = -1 if reverse
-      ticks = CENTER_TICK + zero_offset + s * q / RAD_PER_TICK           (rounded to nearest)
-
-  ``ticks`` is the value the servo reports in Present Position (which already includes the
-  servo's own Homing Offset, register 20: Present = Actual + Homing Offset). The direction
-  is applied here, in software, not with Drive Mode bit 0, so the position limits we write
-  stay in the servo's own tick space (see ``JointUnits.tick_range``).
-* ticks -> rad -> ticks is exact; rad -> ticks -> rad is within half a tick (0.044 deg).
-* Velocity and acceleration registers hold magnitudes in Position mode (Profile Velocity,
-  Profile Acceleration, Velocity Limit); Present Velocity is signed and follows ``reverse``.
-  A Profile Velocity or Profile Acceleration of 0 means "unlimited" on the servo
-  (e-manual, Profile Velocity 112 / Profile Acceleration 108), so the SI -> register
-  conversions used for caps round *down* but never below 1.
+Ticks to radians with the joint's direction and zero (``JointUnits``), velocity units
+(0.229 rev/min) and acceleration units (214.577 rev/min^2) to rad/s and rad/s^2, load,
+voltage and temperature. The direction is applied here, in software, never with Drive Mode
+bit 0 (``docs/design.md``, Driver: units and conventions).
 """
 
 from __future__ import annotations
