@@ -7,11 +7,12 @@ direction).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 from neck_driver.bus import DynamixelBus
 from neck_driver.clock import Clock
-from neck_driver.config import JOINTS, HeadConfig
+from neck_driver.config import JOINTS, HeadConfig, JointConfig
 from neck_driver.control_table import DRIVE_REVERSE, Reg
 from neck_driver.units import RAD_PER_TICK, acceleration_cap_units, velocity_cap_units
 
@@ -56,7 +57,8 @@ class DirectionResult:
             new[name] = replace(j, reverse=d.reverse, min=-j.max, max=-j.min)
             if rest is not None:
                 rest[k] = -rest[k]
-        return replace(cfg, rest=tuple(rest) if rest is not None else None, **new)
+        return replace(cfg, rest=(rest[0], rest[1]) if rest is not None else None,
+                       pan=new.get("pan", cfg.pan), tilt=new.get("tilt", cfg.tilt))
 
 
 def assumed(cfg: HeadConfig) -> DirectionResult:
@@ -100,9 +102,7 @@ def calibrate_direction(bus: DynamixelBus, cfg: HeadConfig, ia: Interaction, clo
                                      f"positive direction, slowly", joint=name))
             io.torque_on()
             io.move(goal, v, a)
-            io.wait_until_at(goal, timeout, poll_s=poll_s,
-                             on_poll=lambda t, name=name, j=j: ia.readout(
-                                 {name: math.degrees(j.units.to_rad(t))}))
+            io.wait_until_at(goal, timeout, poll_s=poll_s, on_poll=_readout(ia, name, j))
             first, second, yes_word, no_word = QUESTIONS[name]
             as_configured = ia.confirm(first)
             reversed_ = not as_configured and ia.confirm(second)
@@ -118,3 +118,8 @@ def calibrate_direction(bus: DynamixelBus, cfg: HeadConfig, ia: Interaction, clo
                                  + ("(as configured)" if reverse == j.reverse
                                     else "after reversing"), joint=name))
     return DirectionResult(out)
+
+
+def _readout(ia: Interaction, name: str, j: JointConfig) -> Callable[[int], None]:
+    """The live readout of joint ``name`` in degrees, from its Present Position ticks."""
+    return lambda ticks: ia.readout({name: math.degrees(j.units.to_rad(ticks))})

@@ -25,11 +25,9 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-import tomllib
-
 from neck_driver.config import JOINTS, HeadConfig, dumps_config
 from neck_driver.errors import ConfigError
-from neck_driver.files import atomic_write_text, read_toml
+from neck_driver.files import atomic_write_text, parse_toml, read_toml
 
 KEY = "calibration"
 TOOL = "neck calibrate"
@@ -93,7 +91,7 @@ def load_head(path: str | os.PathLike) -> tuple[HeadConfig, dict]:
 def dumps_head(cfg: HeadConfig, record: dict) -> str:
     """The file's text: the configuration as the driver writes it, then the record."""
     text = dumps_config(replace(cfg, calibration=_clean(record) or None))
-    split(tomllib.loads(text))  # never write a file that does not load back
+    split(parse_toml(text))  # never write a file that does not load back
     return text
 
 

@@ -55,7 +55,7 @@ def with_servos(cfg: HeadConfig, servos: dict[str, FoundServo], baud: int) -> He
         new[name] = replace(j, id=s.id, model=model.name,
                             max_velocity=min(j.max_velocity, vmax))
     bus = replace(cfg.bus, baud=baud) if isinstance(cfg.bus, BusConfig) else cfg.bus
-    return replace(cfg, bus=bus, **new)
+    return replace(cfg, bus=bus, pan=new["pan"], tilt=new["tilt"])
 
 
 def calibrate_all(bus: DynamixelBus, ia: Interaction, clock: Clock, *, template: HeadConfig,

@@ -6,6 +6,7 @@ every register it touched, even when Ctrl-C interrupts it (``preserved``, ``shie
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 
@@ -215,15 +216,22 @@ def preserved(ios: Sequence[ServoIO], regs: Sequence[Reg]) -> Iterator[dict[Serv
     except BaseException as exc:
         failed = shielded([_restorer(io, s) for io, s in snaps.items()], ios[0].clock)
         if failed:
-            exc.add_note("restoring the servos failed too: "
-                         + "; ".join(str(e) for e in failed)
-                         + " - check them with `neck calibrate verify`")
+            _add_note(exc, "restoring the servos failed too: "
+                      + "; ".join(str(e) for e in failed)
+                      + " - check them with `neck calibrate verify`")
         raise
     else:
         failed = shielded([_restorer(io, s) for io, s in snaps.items()], ios[0].clock)
         if failed:
             raise CalibrationError("could not restore the servo settings: "
                                    + "; ".join(str(e) for e in failed)) from failed[0]
+
+
+def _add_note(exc: BaseException, note: str) -> None:
+    if sys.version_info >= (3, 11):
+        exc.add_note(note)
+    else:  # add_note is new in 3.11; the command prints __notes__ either way
+        setattr(exc, "__notes__", [*getattr(exc, "__notes__", ()), note])  # noqa: B010
 
 
 def _restorer(io: ServoIO, snap: Mapping[Reg, int]) -> Callable[[], None]:

@@ -68,7 +68,7 @@ class TimingResult:
     def apply(self, cfg: HeadConfig) -> HeadConfig:
         new = {n: replace(cfg.joint(n), timing_excess_s=round(t.excess_s, 4))
                for n, t in self.joints.items()}
-        return replace(cfg, **new)
+        return replace(cfg, pan=new.get("pan", cfg.pan), tilt=new.get("tilt", cfg.tilt))
 
 
 def plan_moves(lo: float, hi: float, sizes_deg) -> tuple[float, list[float]]:
@@ -120,10 +120,9 @@ def measure_timing(bus: DynamixelBus, cfg: HeadConfig, ia: Interaction, clock: C
     neck.apply_configuration()   # the file's own settings, as every driver session does
     with preserved(list(ios.values()), (Reg.PROFILE_VELOCITY, Reg.PROFILE_ACCELERATION)):
         neck.torque_on()
-        home = neck.state().position
-        home = tuple(min(max(h, cfg.joint(n).min), cfg.joint(n).max)
-                     for n, h in zip(JOINTS, home))
-        pose = list(home)
+        pose = [min(max(h, cfg.joint(n).min), cfg.joint(n).max)
+                for n, h in zip(JOINTS, neck.state().position)]
+        home = (pose[0], pose[1])
         for name in joints:
             k = JOINTS.index(name)
             j = cfg.joint(name)

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field, replace
 
 from neck_driver.bus import DynamixelBus
 from neck_driver.clock import Clock
-from neck_driver.config import JOINTS, HeadConfig, JointConfig
+from neck_driver.config import HeadConfig, JointConfig
 from neck_driver.control_table import DRIVE_REVERSE, MODE_POSITION, Reg
 from neck_driver.units import CENTER_TICK, MAX_TICK, RAD_PER_TICK, ticks_to_rad
 
@@ -60,11 +60,11 @@ class ZeroResult:
 def with_joints(cfg: HeadConfig, joints: dict[str, JointConfig]) -> HeadConfig:
     """``cfg`` with new joint tables, its rest pose clamped into their ranges (the
     configuration refuses a rest pose outside them)."""
+    pan, tilt = joints.get("pan", cfg.pan), joints.get("tilt", cfg.tilt)
     rest = cfg.rest
     if rest is not None:
-        rest = tuple(min(max(v, joints.get(n, cfg.joint(n)).min), joints.get(n, cfg.joint(n)).max)
-                     for n, v in zip(JOINTS, rest))
-    return replace(cfg, rest=rest, **joints)
+        rest = (min(max(rest[0], pan.min), pan.max), min(max(rest[1], tilt.min), tilt.max))
+    return replace(cfg, rest=rest, pan=pan, tilt=tilt)
 
 
 def reach(reverse: bool, zero_offset: int) -> tuple[float, float]:

@@ -310,6 +310,7 @@ def _run(args, scenario, cfg, neck, duration: float, graph, kg_info) -> int:
         if caught:
             console.message(f"neck run: {caught[0]}: stopping, bringing the head to rest")
         summary = system.stop(reason=caught[0] if caught else "stop")
+        assert summary is not None  # the run started above
     finally:
         for sig, h in previous.items():
             signal.signal(sig, h)

@@ -380,9 +380,9 @@ def save_config(cfg: HeadConfig, path: str | os.PathLike) -> None:
 
 # Pan axis 0.18 m ahead of the robot origin at 1.1 m height; tilt axis 0.05 m above the
 # pan axis; camera 0.05 m ahead of and 0.05 m above the tilt axis.
-DEFAULT_GEOMETRY = Geometry((0.18, 0.0, 1.1), (0.0, 0.0, 0.05), (0.05, 0.0, 0.05))
+DEFAULT_GEOMETRY: Geometry = Geometry((0.18, 0.0, 1.1), (0.0, 0.0, 0.05), (0.05, 0.0, 0.05))
 # An Xtion-class RGB-D camera as on TIAGo: 58 x 45 deg; the fovea is the central half.
-DEFAULT_CAMERA = CameraConfig(58.0, 45.0, 0.5)
+DEFAULT_CAMERA: CameraConfig = CameraConfig(58.0, 45.0, 0.5)
 
 
 def default_config() -> HeadConfig:

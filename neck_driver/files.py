@@ -10,12 +10,24 @@ from __future__ import annotations
 
 import os
 import shutil
+import sys
 import tempfile
 from pathlib import Path
-
-import tomllib
+from typing import Any
 
 from neck_driver.errors import ConfigError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # the same parser before 3.11 (a dependency there)
+    import tomli as tomllib
+
+TOMLDecodeError = tomllib.TOMLDecodeError
+
+
+def parse_toml(text: str) -> dict[str, Any]:
+    """``text`` as TOML (``TOMLDecodeError`` when it is not)."""
+    return tomllib.loads(text)
 
 
 def read_toml(path: str | os.PathLike) -> dict:

@@ -169,9 +169,9 @@ def plan(mode: str, caps: dict[str, JointCaps], dist: dict[str, float],
     """
     if not speed:
         whole = {n: int(round(dist[n])) for n in caps}
-        regs, t_ms = plan_move(mode, caps, whole, velocity, duration)
-        return MovePlan(regs, t_ms, {n: _rest_shape(mode, c, whole[n], regs[n])
-                                     for n, c in caps.items()})
+        at_rest, t_ms = plan_move(mode, caps, whole, velocity, duration)
+        return MovePlan(at_rest, t_ms, {n: _rest_shape(mode, c, whole[n], at_rest[n])
+                                        for n, c in caps.items()})
     check_request(caps, velocity, duration)
     regs: Registers = {}
     shapes: dict[str, tr.Shape] = {}

@@ -98,6 +98,9 @@ def _explain_open_error(url: str, exc: BaseException) -> PortError:
 class NeckPort(PortHandler):
     """SDK ``PortHandler`` over ``serial_for_url`` with blocking, budgeted reads."""
 
+    is_open: bool       # the SDK's attributes, which it does not annotate
+    port_name: str
+
     def __init__(self, url: str, *, baudrate: int = 1_000_000, latency_ms: float | None = None,
                  return_delay_us: float = DEFAULT_RETURN_DELAY_US,
                  margin_ms: float = DEFAULT_MARGIN_MS):
@@ -118,7 +121,7 @@ class NeckPort(PortHandler):
         self._deadline = 0.0
         self._expired = False
         self._late = 0             # bytes that had arrived when the deadline passed
-        self._read_timeout: float | None = None
+        self._read_timeout = 0.0    # the timeout the serial object has now
         self.last_timeout_s = 0.0  # the budget of the latest transaction, for diagnostics
         self._real_clock = RealClock()
 
@@ -137,7 +140,7 @@ class NeckPort(PortHandler):
         except (serial.SerialException, OSError, ValueError) as e:
             raise _explain_open_error(self.port_name, e) from e
         self.ser = ser
-        self._read_timeout = 0
+        self._read_timeout = 0.0
         self.is_open = True
         ser.reset_input_buffer()
         self.tx_time_per_byte = 1000.0 * BITS_PER_BYTE / self.baudrate  # ms, as the SDK
@@ -340,6 +343,8 @@ class SpinningUrlPort(PortHandler):
     ``timeout=0`` (the SDK's packet handler then spins until its padded timeout) and no lock.
     Not for use on a head.
     """
+
+    is_open: bool
 
     def setupPort(self, cflag_baud):  # noqa: N802 - the SDK's name
         if self.is_open:

@@ -1,7 +1,7 @@
 """Move timing of the X-series position profiles, from rest: the arrival of a move under a
 velocity-based or time-based profile, in register units and in SI, and the inverse (the
 registers that make a move take a given time). Pure functions of the e-manual's formulas;
-``docs/design.md`` (Driver: profiles) has them and the units. Moves that start while a
+``docs/design.md`` (Driver: profile timing) has them and the units. Moves that start while a
 joint moves are ``trajectory``'s.
 """
 

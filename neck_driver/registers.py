@@ -40,8 +40,9 @@ def check_value(table: ControlTable, reg: Reg, value: int, servo_id: int | None 
         raise LimitError(f"{r.name} ({r.address}) is read-only", servo_id=servo_id,
                          value=value, allowed=(r.minimum, r.maximum))
     if isinstance(value, bool) or not isinstance(value, int):
-        if isinstance(value, float) and value.is_integer():
-            value = int(value)
+        given: object = value
+        if isinstance(given, float) and given.is_integer():
+            value = int(given)
         else:
             raise LimitError(f"{r.name} takes an integer in [{r.minimum}, {r.maximum}], got "
                              f"{value!r}", servo_id=servo_id, value=None,

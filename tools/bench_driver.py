@@ -106,8 +106,9 @@ def _bus(name: str, *, wire_time: bool, baud: int, return_delay: int) -> str:
 def cycle_cpu(cycles: int, rounds: int) -> dict:
     url = _bus("bench-cycle", wire_time=False, baud=1_000_000, return_delay=0)
     try:
-        sides = {"ours": OurCycle(url), "ours_plain_sync_read": OurCycle(url, fast=False),
-                 "sdk": SdkCycle(url, 1_000_000)}
+        sides: dict[str, OurCycle | SdkCycle] = {
+            "ours": OurCycle(url), "ours_plain_sync_read": OurCycle(url, fast=False),
+            "sdk": SdkCycle(url, 1_000_000)}
         best = {k: float("inf") for k in sides}
         for _ in range(rounds):
             for name, cycle in sides.items():  # interleaved rounds: same conditions for all

@@ -9,13 +9,13 @@ import subprocess
 import sys
 
 import pytest
-import tomllib
 
 from neck_cli.main import main
 from neck_driver import protocol as p
 from neck_driver.clock import SimClock
 from neck_driver.config import HeadConfig, default_config, save_config
 from neck_driver.control_table import HW_OVERLOAD, Reg
+from neck_driver.files import parse_toml
 
 _names = itertools.count()
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -352,7 +352,7 @@ def test_doctor_on_a_missing_port(capsys):
 def test_config_default_and_check(capsys, tmp_path):
     code, out, _ = run(capsys, "config", "--default")
     assert code == 0
-    assert HeadConfig.from_dict(tomllib.loads(out)) == default_config()
+    assert HeadConfig.from_dict(parse_toml(out)) == default_config()
     path = tmp_path / "head.toml"
     path.write_text(out)
     assert run(capsys, "config", "--check", str(path))[0] == 0

@@ -81,7 +81,9 @@ class Run:
 
     def wait_stderr(self, pattern: str, timeout: float = 20.0) -> re.Match:
         sel = selectors.DefaultSelector()
-        sel.register(self.proc.stderr, selectors.EVENT_READ)
+        stderr = self.proc.stderr
+        assert stderr is not None
+        sel.register(stderr, selectors.EVENT_READ)
         deadline = time.monotonic() + timeout
         try:
             while True:
@@ -91,15 +93,15 @@ class Run:
                 left = deadline - time.monotonic()
                 assert left > 0, f"no {pattern!r} from neck run; stderr: {self.err!r}"
                 if sel.select(min(left, 0.1)):
-                    chunk = os.read(self.proc.stderr.fileno(), 65536)
+                    chunk = os.read(stderr.fileno(), 65536)
                     assert chunk, f"neck run exited ({self.proc.wait()}); stderr: {self.err!r}"
                     self.err += chunk
         finally:
             sel.close()
 
     def finish(self, timeout: float = 15.0) -> tuple[int, dict, str]:
-        out, err = self.proc.communicate(timeout=timeout)
-        err = (self.err + err).decode(errors="replace")
+        out, rest = self.proc.communicate(timeout=timeout)
+        err = (self.err + rest).decode(errors="replace")
         assert out.strip(), f"no summary; stderr: {err}"
         return self.proc.returncode, json.loads(out), err
 

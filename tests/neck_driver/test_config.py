@@ -170,7 +170,7 @@ def test_load_reports_the_path_and_key(tmp_path):
 def test_dataclasses_are_frozen_and_validate_when_built_directly():
     cfg = c.default_config()
     with pytest.raises(AttributeError):
-        cfg.pan.min = 0.0  # type: ignore[misc]
+        cfg.pan.min = 0.0
     with pytest.raises(ConfigError) as e:
         c.JointConfig(id=1, model="xl430-w250", min=1.0, max=0.0, max_velocity=1.0,
                       max_acceleration=1.0)
