@@ -1,25 +1,18 @@
-"""Step 3, ``direction``: does a positive joint angle turn the head left (pan) and up (tilt)?
-
-Owns the direction test: per joint a small, slow move in the positive direction of the
-present configuration, the person's answer, the move back, and the resulting ``reverse``.
-
-The direction lives in the configuration (``reverse``), never in Drive Mode bit 0: the
-driver converts in software (``neck_driver.units``) and keeps that bit clear, so the
-servo's limits stay in its own ticks. When a joint is found reversed, its range is mirrored
-(min, max := -max, -min) and so is its rest angle: the same physical range and pose, now in
-the right convention; nothing on the servo changes. The test move is slow (0.2 rad/s by
-default), 10 degrees, and stays inside the servo's present Min/Max Position Limit. The
-profile registers and torque are restored afterwards, also after an error or Ctrl-C.
+"""Step 3, ``direction``: does a positive angle turn the head left (pan) and up (tilt)? A small
+slow move per joint and the person's answer; a reversed joint gets ``reverse`` and a
+mirrored range in the file, never Drive Mode bit 0 (``docs/design.md``, Calibration:
+direction).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 from neck_driver.bus import DynamixelBus
 from neck_driver.clock import Clock
-from neck_driver.config import JOINTS, HeadConfig
+from neck_driver.config import JOINTS, HeadConfig, JointConfig
 from neck_driver.control_table import DRIVE_REVERSE, Reg
 from neck_driver.units import RAD_PER_TICK, acceleration_cap_units, velocity_cap_units
 
@@ -64,7 +57,8 @@ class DirectionResult:
             new[name] = replace(j, reverse=d.reverse, min=-j.max, max=-j.min)
             if rest is not None:
                 rest[k] = -rest[k]
-        return replace(cfg, rest=tuple(rest) if rest is not None else None, **new)
+        return replace(cfg, rest=(rest[0], rest[1]) if rest is not None else None,
+                       pan=new.get("pan", cfg.pan), tilt=new.get("tilt", cfg.tilt))
 
 
 def assumed(cfg: HeadConfig) -> DirectionResult:
@@ -108,9 +102,7 @@ def calibrate_direction(bus: DynamixelBus, cfg: HeadConfig, ia: Interaction, clo
                                      f"positive direction, slowly", joint=name))
             io.torque_on()
             io.move(goal, v, a)
-            io.wait_until_at(goal, timeout, poll_s=poll_s,
-                             on_poll=lambda t, name=name, j=j: ia.readout(
-                                 {name: math.degrees(j.units.to_rad(t))}))
+            io.wait_until_at(goal, timeout, poll_s=poll_s, on_poll=_readout(ia, name, j))
             first, second, yes_word, no_word = QUESTIONS[name]
             as_configured = ia.confirm(first)
             reversed_ = not as_configured and ia.confirm(second)
@@ -126,3 +118,8 @@ def calibrate_direction(bus: DynamixelBus, cfg: HeadConfig, ia: Interaction, clo
                                  + ("(as configured)" if reverse == j.reverse
                                     else "after reversing"), joint=name))
     return DirectionResult(out)
+
+
+def _readout(ia: Interaction, name: str, j: JointConfig) -> Callable[[int], None]:
+    """The live readout of joint ``name`` in degrees, from its Present Position ticks."""
+    return lambda ticks: ia.readout({name: math.degrees(j.units.to_rad(ticks))})
