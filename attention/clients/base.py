@@ -35,6 +35,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any, ClassVar
 
 from ..points import AttentionPoint, PointSink, make_points
+from ..registry import Registry
 
 __all__ = ["AttentionClient", "CLIENTS", "register_client", "make_clients", "WANT_SEE", "ROBOT_TYPE"]
 
@@ -193,17 +194,12 @@ class AttentionClient:
         self.close()
 
 
-CLIENTS: dict[str, type[AttentionClient]] = {}
+CLIENTS: Registry[type[AttentionClient]] = Registry("client", "type_name")
 
 
 def register_client(cls: type[AttentionClient]) -> type[AttentionClient]:
     """Class decorator: the client for stimulus type ``cls.type_name``."""
-    if not cls.type_name:
-        raise ValueError(f"{cls.__name__} has no type_name")
-    if CLIENTS.get(cls.type_name, cls) is not cls:
-        raise ValueError(f"type {cls.type_name!r} already has a client: {CLIENTS[cls.type_name].__name__}")
-    CLIENTS[cls.type_name] = cls
-    return cls
+    return CLIENTS.register(cls)
 
 
 def make_clients(graph: Any, sink: PointSink, *, clock: Any = None,
@@ -218,8 +214,6 @@ def make_clients(graph: Any, sink: PointSink, *, clock: Any = None,
     names = list(CLIENTS) if types is None else list(types)
     out = []
     for name in names:
-        if name not in CLIENTS:
-            raise ValueError(f"no client for type {name!r}; known: {', '.join(CLIENTS)}")
-        out.append(CLIENTS[name](graph, sink, clock=clock, points=points.get(name),
-                                 on_error=on_error))
+        out.append(CLIENTS.lookup(name)(graph, sink, clock=clock, points=points.get(name),
+                                        on_error=on_error))
     return out

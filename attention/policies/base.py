@@ -28,6 +28,7 @@ import numpy as np
 
 from ..kinematics import HeadModel
 from ..movetime import MoveTimeModel
+from ..registry import Registry
 
 __all__ = ["PointView", "HeadState", "Context", "Decision", "Policy", "register", "make_policy",
            "policy_names", "POLICIES"]
@@ -139,17 +140,12 @@ class Policy(abc.ABC):
         """Forget any state (a new trial)."""
 
 
-POLICIES: dict[str, type[Policy]] = {}
+POLICIES: Registry[type[Policy]] = Registry("policy", "name")
 
 
 def register(cls: type[Policy]) -> type[Policy]:
     """Class decorator: make ``cls`` selectable by ``cls.name``."""
-    if not cls.name:
-        raise ValueError(f"{cls.__name__} has no name")
-    if POLICIES.get(cls.name, cls) is not cls:
-        raise ValueError(f"policy name {cls.name!r} is taken by {POLICIES[cls.name].__name__}")
-    POLICIES[cls.name] = cls
-    return cls
+    return POLICIES.register(cls)
 
 
 def policy_names() -> list[str]:
@@ -157,11 +153,7 @@ def policy_names() -> list[str]:
 
 
 def make_policy(name: str, **options: Any) -> Policy:
-    try:
-        cls = POLICIES[name]
-    except KeyError:
-        raise ValueError(f"unknown policy {name!r}; choose one of {', '.join(POLICIES)}") from None
-    return cls(**options)
+    return POLICIES.lookup(name)(**options)
 
 
 def epoch_order(view: PointView, secondary: np.ndarray) -> np.ndarray:
