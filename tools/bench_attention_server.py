@@ -127,7 +127,7 @@ def cycle_cost(n_tables: int, repeat: int) -> dict:
         ours = (time.perf_counter() - t0) / repeat
         points = [server.store.get(pid) for pid in server.store.ids]
         epochs = server.store.epoch.tolist()
-        s = server._state
+        s = server.state
         head = server.head
         reps = max(1, repeat // 10)
         t0 = time.perf_counter()

@@ -15,7 +15,7 @@ from attention.clients import (
     register_client,
 )
 from attention.points import AttentionPoint, PointSink
-from attention.store import PointStore
+from attention.server.store import PointStore
 from kg import Graph
 
 

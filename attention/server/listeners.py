@@ -1,13 +1,9 @@
-"""The attention server's listener protocol and how events reach the listeners.
+"""The hooks through which metrics, logs and tests follow the attention server.
 
-Owns :class:`ServerListener`, the hooks through which metrics, logs and tests follow the
-server (points added and removed, samples, fixations, attend events, unreachable points,
-watchdog reports and faults), and :func:`emit`, the one way the server calls them. It does
-not decide when an event happens (the server and its parts do) and keeps no listeners of
-its own: the server's ``listeners`` list is the registry, so a listener appended to it
-mid-run hears the next event.
-
-:mod:`attention.server` re-exports ``ServerListener``; import it from there or from here.
+:class:`ServerListener` names every event (points added and removed, samples, fixations,
+attend events, unreachable points, watchdog reports, faults); :func:`emit` is the one way
+the server calls them, on the server's thread. The server's ``listeners`` list is the
+registry: a listener appended mid-run hears the next event.
 """
 
 from __future__ import annotations
@@ -17,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from .policies import Decision
+from ..policies import Decision
 
 __all__ = ["ServerListener", "emit"]
 

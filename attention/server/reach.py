@@ -1,16 +1,12 @@
-"""Which of the server's points are out of reach, and why; and the rounds they rejoin.
+"""Which of the server's points are out of reach, why, and the round they rejoin.
 
-Owns :class:`Reach`: the points unreachable at the latest view with their reasons (the
-head's kinematics: out of the joint limits, no transform; or blocked after an overload),
-every point that ever was, the overload blocks with their cool-downs, and the round rules
-tied to reach: a new point joins the current round (the minimum epoch of the points not
-known to be unreachable) and a point that comes back into reach is lifted to the round of
-the points that stayed reachable, so no point is attended twice before every other point
-was. It reports each change of a point's reason to the listeners (``on_unreachable``).
-
-It does not compute the pan/tilt or the kinematic reasons (:mod:`attention.kinematics`),
-decide when to block (:mod:`attention.fault_riding`), or credit points
-(the server credits only points not in :attr:`Reach.unreachable`).
+:class:`Reach` keeps the points unreachable at the latest view with their reasons (the
+kinematics: outside the joint limits, no transform; or blocked after an overload), every
+point that ever was, and the overload blocks with their cool-downs. Its round rules keep
+the paper's fairness: a new point joins the current round (the minimum epoch of the
+points not known to be unreachable), and a point that comes back into reach is lifted to
+the round of the points that stayed, so no point is attended twice before every other
+point was. The server never credits a point in :attr:`Reach.unreachable`.
 """
 
 from __future__ import annotations
@@ -21,12 +17,12 @@ from typing import Any
 
 import numpy as np
 
-from .kinematics import REASONS
+from ..kinematics import REASONS
 from .store import PointStore
 
 __all__ = ["BLOCKED", "Reach"]
 
-# The server's logger: its records keep the name they had before this module was split off.
+# One logger for the loop and its parts.
 logger = logging.getLogger("attention.server")
 
 BLOCKED = "blocked: overload"   # the unreachable reason of a target blocked by an overload

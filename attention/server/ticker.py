@@ -1,13 +1,11 @@
-"""How the attention server waits: on the clock, in ticks, running the tick hooks, until the run's end.
+"""How the attention server waits: through the clock, in ticks, until the run's end.
 
-Owns :class:`Ticker`: a wait sleeps through the clock in steps of at most ``tick`` seconds,
-ends exactly at its own deadline, wakes up exactly when a hook's ``next_due()`` says it has
-work (a scenario event), and after every step runs the tick hooks and the server's per-tick
-step (read the head, sample the listeners). It also owns the run's end time and the stop
-request, and :class:`Deadline`, the signal a wait raises when either is reached so that the
-run unwinds from whatever it was waiting in. It does not read the head or know what a tick
-samples (the server's ``on_tick``), and it never spins: every wait passes simulated or real
-time through ``clock.sleep``.
+A :class:`Ticker` wait sleeps in steps of at most ``tick`` seconds, ends exactly at its own
+deadline, wakes exactly when a hook's ``next_due()`` says it has work (a scenario event),
+and after every step runs the tick hooks and then the server's per-tick step. It holds
+the run's end time and the stop request; reaching either inside a wait raises
+:class:`Deadline`, so the run unwinds from whatever it waited in. The rule: never spin -
+every wait passes simulated or real time through ``clock.sleep``.
 """
 
 from __future__ import annotations

@@ -1,14 +1,11 @@
-"""The server's point store: every attention point with its epoch, kept as numpy columns.
+"""The attention server's points and their epochs, kept as numpy columns.
 
-Owns :class:`PointStore`: points by id in arrival order, their epochs and arrival numbers,
-and the per-frame row groups the server resolves through the graph. Columns are rebuilt
-only when the set of points changes (``version`` counts those changes); epochs live in a
-column so crediting is an array write.
-
-Epoch rules that belong to the store: a new point joins the round it is given (the server
-passes the current minimum epoch of the reachable points); a point sent again (same id)
-keeps its epoch and arrival number but takes the new frame and position. It does not own
-which points are reachable or when they are credited (the server) nor their geometry.
+:class:`PointStore` holds the points by id in arrival order with their epochs, arrival
+numbers and the per-frame row groups the server resolves through the graph. Columns are
+rebuilt only when the set changes (``version`` counts the changes); between rebuilds the
+epoch column is authoritative, so crediting is an array write. A new point joins the
+round it is given; a point sent again (same id) keeps its epoch and arrival number and
+takes the new frame and position.
 """
 
 from __future__ import annotations
@@ -17,7 +14,7 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-from .points import AttentionPoint, selector_matches
+from ..points import AttentionPoint, selector_matches
 
 __all__ = ["PointStore"]
 

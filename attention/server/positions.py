@@ -1,13 +1,10 @@
-"""Where the server's points are: robot-frame positions from the graph, and how fast their aim moves.
+"""Where the server's points are in the robot frame, and how fast their aim moves.
 
-Owns :class:`PointPositions`: every point's robot-frame xyz, computed from its local
-coordinates in the point store and the graph's current transform of its frame (one graph
-lookup per frame, then one vectorised transform), the cache of those positions for the
-samples (kept until a transform or the point set changes: the graph's transform events
-count the changes), and the pan/tilt rates of the points between two views (for policies
-that aim ahead). It does not own the points (:class:`attention.store.PointStore`), the
-pan/tilt that centres a point or the reachability test (:mod:`attention.kinematics`), or
-which points are unreachable (:mod:`attention.reach`).
+:class:`PointPositions` resolves every point from its local coordinates and the graph's
+current transform of its frame (one graph lookup per frame, then one vectorised
+transform), caches the result for the samples until a transform or the point set changes
+(the graph's transform events count the changes), and gives the pan/tilt rates between
+two views for policies that aim ahead.
 """
 
 from __future__ import annotations

@@ -1,13 +1,10 @@
 """The policy's view of the server's points at one moment.
 
-Owns :class:`ViewBuilder`: from a measured head state and the time, it recomputes every
-point's robot-frame position (:class:`attention.positions.PointPositions`) and the pan/tilt
-that centres it (:class:`attention.kinematics.HeadModel`), has :class:`attention.reach.Reach`
-settle which points are in reach (which reports the changes and lifts returning points to
-the current round), and builds the :class:`attention.policies.PointView` of the reachable
-points with the :class:`attention.policies.HeadState` a policy selects from. It does not
-read the head, ask the policy or keep anything between views (the aim rates are kept by
-the positions).
+:class:`ViewBuilder` recomputes every point's position and the pan/tilt that centres it,
+lets :class:`attention.server.reach.Reach` settle which points are in reach, and builds the
+:class:`attention.policies.PointView` of the reachable points with the
+:class:`attention.policies.HeadState` a policy selects from. It keeps nothing between
+views (the aim rates are the positions' business).
 """
 
 from __future__ import annotations
@@ -16,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from .kinematics import NO_TRANSFORM, HeadModel
-from .policies import HeadState, PointView
+from ..kinematics import NO_TRANSFORM, HeadModel
+from ..policies import HeadState, PointView
 from .positions import PointPositions
 from .reach import Reach
 from .store import PointStore

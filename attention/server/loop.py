@@ -1,0 +1,329 @@
+"""The attention server: keeps the points, picks fixations with a policy, drives a head.
+
+:class:`AttentionServer` is the loop of the paper's section 4 (Algorithm 1) over any
+:class:`attention.server.head.Head`. One :meth:`AttentionServer.cycle` reads the head,
+recomputes every point's robot-frame position and aim (unreachable points are hidden from
+the policy and never credited), asks the policy for a decision, credits ``credit_now``
+(the paper's rule 3), moves and checks arrival, dwells, then credits the targets and, if
+the decision asks, the points seen in the fovea. A head that does not arrive credits
+nothing. Crediting keeps the round rule: no point is attended twice before every other
+point was once.
+
+The rule for threads: :meth:`run_until` runs in the caller's thread, and everything the
+loop owns - its parts and its listeners - is touched by that thread only; point changes
+from other threads are queued for its next tick. docs/design.md ("Attention") draws the
+parts and says why they are split this way.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..faults import FaultMonitor, FaultPolicy, FaultStop
+from ..kinematics import HeadModel
+from ..movetime import MoveTimeModel
+from ..points import AttentionPoint, parse_selector
+from ..policies import Context, Decision, HeadState, PointView, Policy, make_policy
+from .fault_rider import FaultRider
+from .head import Head, HeadReading
+from .intake import PointIntake
+from .listeners import ServerListener, emit
+from .mover import Mover
+from .positions import PointPositions
+from .reach import Reach
+from .reader import HeadReader
+from .store import PointStore
+from .ticker import Deadline, Ticker
+from .view import ViewBuilder
+
+__all__ = ["AttentionServer"]
+
+
+class AttentionServer:
+    """The attention loop over ``graph`` and ``neck`` (see the module docstring).
+
+    ``dwell`` s per fixation, waits in ticks of ``tick`` s; a move has arrived when both
+    joints are within ``arrive_tolerance`` rad and slower than ``settle_velocity`` rad/s,
+    and is given up after ``watchdog_s`` (or ``watchdog_factor`` of its predicted time);
+    with no points the head goes to ``rest`` (``"config"``: the head file's) and waits
+    ``idle_s``. ``faults`` is the fault policy, ``listeners`` the first hooks.
+    """
+
+    def __init__(self, graph: Any, neck: Head, *, config: Any = None,
+                 policy: Policy | str = "paper", clock: Any = None, robot: str = "robot",
+                 dwell: float = 1.0, tick: float = 0.025, arrive_tolerance: float = 0.01,
+                 settle_velocity: float = 0.05, watchdog_s: float = 0.5,
+                 watchdog_factor: float = 0.5, idle_s: float = 0.1, rest: Any = "config",
+                 seed: int = 0, listeners: Sequence[ServerListener] = (),
+                 faults: FaultPolicy | None = None):
+        config = config if config is not None else neck.config
+        if not (dwell >= 0 and tick > 0 and idle_s > 0):
+            raise ValueError("dwell must be >= 0, tick and idle_s > 0")
+        self.graph = graph
+        self.neck = neck
+        self.config = config
+        self.clock = clock if clock is not None else neck.clock
+        self.robot = robot
+        self.head = HeadModel.from_config(config)
+        self.move_time = MoveTimeModel.from_config(config)
+        self.policy = make_policy(policy) if isinstance(policy, str) else policy
+        self.dwell = float(dwell)
+        self.tick = float(tick)
+        self.idle_s = float(idle_s)
+        self.rest = getattr(config, "rest", None) if rest == "config" else rest
+        self.rng = np.random.default_rng(seed)
+        self.listeners: list[ServerListener] = list(listeners)
+        self.cycles = 0
+        self.faults = FaultMonitor(faults)
+        self.store = PointStore()
+        self._collect: set[str] | None = None     # points seen during a fixation
+        self._ticker = Ticker(self.clock, self.tick, self._on_tick)
+        self._reach = Reach(self.store, self._emit)
+        self._intake = PointIntake(self.store, self._reach, self.clock, self._emit)
+        self._reader = HeadReader(neck, config, self.faults, self._emit)
+        self._mover = Mover(neck, self._reader, self._ticker, self.clock, self._emit,
+                            arrive_tolerance=arrive_tolerance, settle_velocity=settle_velocity,
+                            watchdog_s=watchdog_s, watchdog_factor=watchdog_factor)
+        self._rider = FaultRider(neck, config, self.clock, self.faults, reader=self._reader,
+                                 mover=self._mover, reach=self._reach, store=self.store,
+                                 ticker=self._ticker, emit=self._emit,
+                                 drain=self._intake.drain, sample=self._emit_sample)
+        # Last: it subscribes to the graph's transform events (closed by close()).
+        self._positions = PointPositions(graph, robot, self.store)
+        self._views = ViewBuilder(self.store, self._positions, self.head, self._reach)
+
+    # -- the PointSink face (clients call these, from any thread) -------------------------
+
+    def add_points(self, points: Sequence[AttentionPoint]) -> None:
+        """Add (or replace) points. From another thread: queued for the next tick."""
+        self._intake.add_points(points)
+
+    def remove_points(self, type: str, instance: str | None = None) -> list[str]:
+        """Remove a type's (or one instance's) points; returns their ids. From another
+        thread: queued for the next tick (returns ``[]``)."""
+        return self._intake.remove_points(type, instance)
+
+    def remove_selector(self, selector: str) -> list[str]:
+        """``"table"`` or ``"table.t1"`` (whole components, never a string prefix)."""
+        return self.remove_points(*parse_selector(selector))
+
+    # -- what a caller reads ---------------------------------------------------------------
+
+    @property
+    def unreachable(self) -> dict[str, str]:
+        """id -> reason of the points unreachable at the latest view (never credited)."""
+        return self._reach.unreachable
+
+    @property
+    def ever_unreachable(self) -> dict[str, str]:
+        """id -> first reason of every point that was ever unreachable."""
+        return self._reach.ever_unreachable
+
+    @property
+    def state(self) -> HeadReading | None:
+        """The latest reading of the head."""
+        return self._reader.latest
+
+    @property
+    def watchdog_events(self) -> int:
+        """Moves that never arrived."""
+        return self._mover.watchdog_events
+
+    def resolve(self) -> tuple[np.ndarray, np.ndarray]:
+        """Robot-frame xyz of every point (NaN rows where the frame does not resolve),
+        and a mask of the rows whose frame resolved (always recomputed)."""
+        return self._positions.resolve()
+
+    def positions(self) -> np.ndarray:
+        """Robot-frame xyz of every point, cached until a transform or the set changes."""
+        return self._positions.positions()
+
+    @property
+    def tick_hooks(self) -> list[Callable[[float], None]]:
+        """Called with the time at every tick (a simulation applies scenario events there);
+        a hook's optional ``next_due()`` names the time a wait wakes up for it."""
+        return self._ticker.hooks
+
+    @tick_hooks.setter
+    def tick_hooks(self, hooks: list[Callable[[float], None]]) -> None:
+        self._ticker.hooks = hooks
+
+    # -- every tick --------------------------------------------------------------------------
+
+    def _on_tick(self, now: float) -> None:
+        """After the hooks: queued point changes, a reading, a sample for the listeners,
+        the fovea seen during a fixation."""
+        self._intake.drain()
+        state = self._reader.read()
+        self._emit_sample(now, state)
+        if self._collect is not None:
+            self._collect_fovea()
+
+    def _emit_sample(self, now: float, state: HeadReading) -> None:
+        if self.listeners:
+            self._emit("on_sample", now, state, self.store.ids, self.positions())
+
+    def _collect_fovea(self) -> None:
+        ids = self.store.ids
+        s = self._reader.latest
+        if ids and s is not None and self._collect is not None:
+            seen = self.head.in_fovea(s.pan.position, s.tilt.position, self.positions())
+            self._collect.update(ids[i] for i in np.flatnonzero(seen))
+
+    def _credit(self, ids: Sequence[str], how: str) -> list[str]:
+        """Increment the epochs of the points that still exist and are not unreachable."""
+        if not ids:
+            return []
+        unreachable = self.unreachable
+        done = self.store.credit([pid for pid in ids if pid not in unreachable])
+        if done:
+            self.policy.attended(done)
+            self._emit("on_attend", done, self.clock.now(), how)
+        return done
+
+    # -- the loop ----------------------------------------------------------------------------
+
+    def start(self) -> None:
+        """First sample at the current time (call once before the first cycle)."""
+        self._ticker.run_hooks(self.clock.now())
+        self._intake.drain()
+        state = self._reader.read()
+        self._emit_sample(self.clock.now(), state)
+
+    def view(self) -> tuple[PointView, HeadState] | None:
+        """Recompute every point and build the policy's view (``None``: nothing reachable)."""
+        now = self.clock.now()
+        s = self._reader.latest
+        if s is None:
+            s = self._reader.read()
+        return self._views.build(s, now)
+
+    def decide(self) -> tuple[Decision | None, PointView | None, HeadState | None]:
+        """Recompute every point and ask the policy (no motion, no waiting, no credit).
+
+        Tells the policy first which points came and went since its last decision.
+        Returns (decision, view, state), all ``None`` when nothing is reachable.
+        """
+        self._intake.drain()
+        changes = self._intake.take_changes()
+        if changes is not None:
+            self.policy.points_changed(*changes)
+        built = self.view()
+        if built is None:
+            return None, None, None
+        view, state = built
+        ctx = Context(self.head, self.move_time, self.dwell, state.time, self.rng)
+        return self.policy.select(view, state, ctx), view, state
+
+    def cycle(self) -> Decision | None:
+        """One selection, move, dwell and credit. Returns the decision (``None``: idle)."""
+        self.cycles += 1
+        start = self.clock.now()
+        latest = self._reader.latest
+        if latest is None or latest.timestamp < start:
+            self._reader.read()   # else the last tick's sample is from this very moment
+        decision, _, _ = self.decide()
+        if decision is None:
+            self._idle()
+            return None
+        self._emit("on_fixation", decision, start)
+        self._credit(decision.credit_now, "fovea")
+        mode = decision.credit_mode
+        wait = self._ticker.wait_until
+        arrived = True
+        try:
+            if mode == "sweep":
+                self._collect = set()
+                self._collect_fovea()
+            if decision.pan is not None and decision.tilt is not None:   # it moves
+                arrived = self._mover.move(decision.pan, decision.tilt, decision.velocity,
+                                           tuple(decision.targets))
+            if arrived:
+                if mode == "dwell":
+                    self._collect = set()
+                    self._collect_fovea()
+                dwell = self.dwell if decision.dwell is None else decision.dwell
+                wait(self.clock.now() + dwell)
+                if decision.targets:
+                    self._credit(decision.targets, "target")
+                if mode is not None:
+                    # In store order, so that credits are reproducible; once per fixation.
+                    seen, targets = self._collect or set(), set(decision.targets)
+                    self._credit([pid for pid in self.store.ids
+                                  if pid in seen and pid not in targets], "fovea")
+        finally:
+            self._collect = None
+        if self.clock.now() <= start:
+            wait(start + self.tick)  # never spin without time passing
+        return decision
+
+    def _idle(self) -> None:
+        if self.rest is not None and self._reader.latest is not None:
+            pan, tilt = self.rest
+            if not self._mover.near(pan, tilt):
+                self._mover.move(pan, tilt)
+                return
+        self._ticker.wait_until(self.clock.now() + self.idle_s)
+
+    def run_until(self, t_end: float, *,
+                  on_error: Callable[[Exception], None] | None = None) -> None:
+        """Run cycles until the clock reaches ``t_end`` (the last wait stops exactly there)
+        or :meth:`request_stop` is called.
+
+        An error that ends a cycle is passed to ``on_error`` and then to the fault policy
+        (:meth:`ride_out`); a :class:`attention.faults.FaultStop` ends the run, and so does
+        an error that is no fault of the head (a bug).
+        """
+        ticker = self._ticker
+        ticker.deadline = float(t_end)
+        self._intake.claim()
+        try:
+            while self.clock.now() < ticker.deadline - 1e-12 and not ticker.stop.is_set():
+                try:
+                    self.cycle()
+                except (Deadline, FaultStop):
+                    raise
+                except Exception as exc:
+                    self._rider.ride_out(exc, on_error)
+        except Deadline:
+            pass
+        finally:
+            ticker.deadline = math.inf
+
+    def ride_out(self, exc: Exception,
+                 on_error: Callable[[Exception], None] | None = None) -> bool:
+        """Apply the fault policy to ``exc`` (and to every fault met meanwhile) outside
+        :meth:`run_until`: True when the loop may go on, False if the end time or a stop
+        request came first; a :class:`attention.faults.FaultStop` propagates."""
+        return self._rider.ride_out(exc, on_error)
+
+    def handle_fault(self, exc: Exception) -> None:
+        """Apply the fault policy to one error (see :meth:`FaultRider.handle`)."""
+        self._rider.handle(exc)
+
+    def request_stop(self) -> None:
+        """End :meth:`run_until` at its next tick (safe from any thread; stays set)."""
+        self._ticker.stop.set()
+
+    def claim(self) -> None:
+        """The calling thread becomes the server's thread: point changes from any other
+        thread are queued for its next tick from now on."""
+        self._intake.claim()
+
+    # -- lifecycle ---------------------------------------------------------------------------
+
+    def _emit(self, name: str, *args: Any) -> None:
+        emit(self.listeners, name, *args)
+
+    def close(self) -> None:
+        self._positions.close()
+
+    def __enter__(self) -> AttentionServer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

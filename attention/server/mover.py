@@ -1,0 +1,113 @@
+"""How the attention server moves the head: command a move, wait for it, check it arrived.
+
+:class:`Mover` commands ``head.move_to``, waits until the arrival time it returns (the
+servo profile's prediction), then checks arrival against the measured state: both joints
+within ``arrive_tolerance`` of the goal and slower than ``settle_velocity``. It keeps
+waiting until a watchdog deadline (``watchdog_s``, or ``watchdog_factor`` of the move's
+predicted time if longer) and reports a head that never arrives. It remembers the latest
+move's goal and targets for the fault rider, which blocks them after an overload.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from typing import Any
+
+from neck_driver.errors import LimitError
+
+from .head import Head
+from .reader import HeadReader
+from .ticker import Ticker
+
+__all__ = ["Mover"]
+
+# One logger for the loop and its parts.
+logger = logging.getLogger("attention.server")
+
+
+class Mover:
+    """Moves of ``head``, waited for on ``ticker``, checked on ``reader``'s latest reading;
+    ``emit(name, *args)`` reaches the listeners."""
+
+    def __init__(self, head: Head, reader: HeadReader, ticker: Ticker, clock: Any,
+                 emit: Callable[..., None], *, arrive_tolerance: float,
+                 settle_velocity: float, watchdog_s: float, watchdog_factor: float):
+        self.head = head
+        self.reader = reader
+        self.ticker = ticker
+        self.clock = clock
+        self._emit = emit
+        self.arrive_tolerance = float(arrive_tolerance)
+        self.settle_velocity = float(settle_velocity)
+        self.watchdog_s = float(watchdog_s)
+        self.watchdog_factor = float(watchdog_factor)
+        self.watchdog_events = 0
+        # The latest move's (targets, pan, tilt), until the fault rider takes it.
+        self._last: tuple[tuple[str, ...], float, float] | None = None
+
+    def arrived(self, pan: float, tilt: float) -> bool:
+        """The latest reading is at (pan, tilt) and still."""
+        s = self.reader.latest
+        tol, vmax = self.arrive_tolerance, self.settle_velocity
+        return (s is not None and abs(s.pan.position - pan) <= tol
+                and abs(s.tilt.position - tilt) <= tol
+                and abs(s.pan.velocity) < vmax and abs(s.tilt.velocity) < vmax)
+
+    def near(self, pan: float, tilt: float) -> bool:
+        """The latest reading's pose is within ``arrive_tolerance`` of (pan, tilt)."""
+        s = self.reader.latest
+        tol = self.arrive_tolerance
+        return s is not None and abs(s.pan.position - pan) <= tol \
+            and abs(s.tilt.position - tilt) <= tol
+
+    def move(self, pan: float, tilt: float, velocity: float | None = None,
+             targets: tuple[str, ...] = ()) -> bool:
+        """Command a move (for ``targets``) and wait for it; False (and a watchdog report)
+        if it never arrives, or if the head refused the goal."""
+        t0 = self.clock.now()
+        self._last = (targets, pan, tilt)
+        try:
+            arrival = float(self.head.move_to(pan, tilt, velocity=velocity))
+        except LimitError as exc:
+            logger.warning("move to (%.3f, %.3f) refused: %s", pan, tilt, exc)
+            return False
+        self.ticker.wait_until(arrival)
+        if self.arrived(pan, tilt):
+            return True
+        deadline = arrival + max(self.watchdog_s, self.watchdog_factor * (arrival - t0))
+        if self.ticker.wait_until(deadline, lambda: self.arrived(pan, tilt)):
+            return True
+        self.watchdog_events += 1
+        logger.warning("head did not reach (%.3f, %.3f) by %.3f s", pan, tilt, deadline)
+        self._emit("on_watchdog", (pan, tilt), self.reader.latest, self.clock.now())
+        return False
+
+    def take_last_move(self) -> tuple[tuple[str, ...], float, float] | None:
+        """The latest move's (targets, pan, tilt), once (``None`` after that)."""
+        last, self._last = self._last, None
+        return last
+
+    def settle(self, timeout: float = 1.0) -> None:
+        """Hold, and wait (bounded) until both joints are still for two ticks.
+
+        After a fault the head may be mid-move, and a goal sent then is re-planned by the
+        servo from its present velocity with the new move's acceleration - which the
+        two-joint plan may have scaled far down for the shorter joint: a long overshoot.
+        """
+        self.head.stop()
+        since: list[float] = []
+        tick = self.ticker.tick
+
+        def still() -> bool:
+            # Still for a few ticks: the velocity also passes zero while the servo swings
+            # back to the held goal.
+            s = self.reader.latest
+            assert s is not None
+            if s.moving or s.pan.velocity != 0.0 or s.tilt.velocity != 0.0:
+                since.clear()
+                return False
+            since.append(s.timestamp)
+            return s.timestamp - since[0] >= 2 * tick - 1e-9
+
+        self.ticker.wait_until(self.clock.now() + timeout, still)
