@@ -1,29 +1,13 @@
 """The attention system as one object: what a program embeds to make a real head attend.
 
-Owns :class:`AttentionSystem`: for a graph and a connected ``Neck`` it builds the clients
-(one per stimulus type), the :class:`attention.server.AttentionServer` with its policy and
-fault policy, the metrics, and the one thread the loop runs in; it starts and stops them
+:class:`AttentionSystem` builds, for a kg graph and a connected head, the clients (one per
+stimulus type), the :class:`attention.server.AttentionServer` with its policy and fault
+policy, the metrics and the one thread the loop runs in; it starts and stops them
 together, brings the head to rest at the end, and offers the live :class:`SystemStatus`
-and the final summary (the ``neck simulate --json`` object - its lower bound included, by
-the default ``reporters`` - plus fault counters). The
-user's code then only writes the graph - ``want_see`` edges from the robot node, transforms
-- from any thread, and the head follows: the clients turn graph events into points, and
-points that arrive on other threads are queued for the loop's next tick.
-
-It does not own the neck (the caller connects and closes it), the graph (any ``kg``
-graph: ``kg.Graph`` or a subclass such as a replicated graph), the loop itself (the
-server), the fault policy (``attention.faults``) or printing (``neck run`` prints).
-
-Rest at the end (``rest``): ``"config"`` (default) moves to the head file's ``rest`` pose
-if it has one and otherwise holds where the head is; ``None`` holds; ``(pan, tilt)`` moves
-there. A run that ended because torque had to be turned off (an alert the policy does not
-recover from), a servo was lost or the port failed does not move.
-
-Threads: :meth:`AttentionSystem.start` starts the loop in a thread named
-``attention-server`` and returns after the first state read; :meth:`AttentionSystem.stop`
-ends it at its next tick (at most one ``tick`` plus one transaction), rests the head and
-joins the thread. :meth:`AttentionSystem.run` runs the same loop in the calling thread
-(deterministic on a ``SimClock``).
+and the summary (the ``neck simulate --json`` object plus fault counters). The user's code
+then only writes the graph, from any thread. The caller owns the head (connects and
+closes it) and the graph. A scene to play, and the reporters of its summary, come in as
+objects (:class:`attention.scene.Scene`): the runtime never imports the experiment harness.
 """
 
 from __future__ import annotations
@@ -33,16 +17,19 @@ import math
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
 from neck_driver.errors import NeckError
 
+from .clients import make_clients
 from .faults import AdapterLost, AlertStop, FaultPolicy, FaultStop, ServoLost
 from .kinematics import HeadModel
 from .metrics import Metrics
 from .policies import Policy, make_policy, policy_names
-from .server import AttentionServer, ServerListener
+from .scene import Reporter, Scene, no_scene_reporter
+from .server import AttentionServer, Head, ServerListener
+from .status import StatusRecorder, SystemStatus
+from .summary import RunResult
 
 __all__ = ["AttentionSystem", "SystemStatus"]
 
@@ -51,77 +38,10 @@ logger = logging.getLogger("attention.system")
 _GRAPH_METHODS = ("subscribe", "transform", "can_transform", "edges", "get_node", "has_node")
 
 
-@dataclass(frozen=True)
-class SystemStatus:
-    """A snapshot of a running (or finished) system; times in seconds, angles in rad."""
-
-    running: bool
-    time_s: float = 0.0                       # since start
-    target: tuple[str, ...] = ()              # the points of the current fixation
-    target_pose: tuple[float, float] | None = None
-    head: tuple[float, float] | None = None   # measured pan, tilt of the latest read
-    points: int = 0                           # points held now
-    attended: int = 0                         # attend events so far
-    max_unattended_s: float = 0.0             # longest unattended interval so far
-    cycles: int = 0
-    alerts: tuple[dict, ...] = ()
-    counters: dict[str, Any] = field(default_factory=dict)
-    error: str | None = None
-
-
-class _Recorder(ServerListener):
-    """Feeds the metrics under the status lock and remembers what the status shows."""
-
-    def __init__(self, metrics: Metrics, lock: threading.Lock):
-        from .simulate import MetricsRecorder
-
-        self.inner = MetricsRecorder(metrics)
-        self.lock = lock
-        self.target: tuple[str, ...] = ()
-        self.pose: tuple[float, float] | None = None
-        self.head: tuple[float, float] | None = None
-        self.alerts: list[dict] = []
-        self.t0 = 0.0                   # alert times are reported from the start
-
-    def on_points_added(self, ids, t):
-        with self.lock:
-            self.inner.on_points_added(ids, t)
-
-    def on_points_removed(self, ids, t):
-        with self.lock:
-            self.inner.on_points_removed(ids, t)
-
-    def on_sample(self, t, state, ids, xyz):
-        with self.lock:
-            self.inner.on_sample(t, state, ids, xyz)
-            self.head = (state.pan.position, state.tilt.position)
-
-    def on_attend(self, ids, t, how):
-        with self.lock:
-            self.inner.on_attend(ids, t, how)
-
-    def on_unreachable(self, pid, reason, t):
-        with self.lock:
-            self.inner.on_unreachable(pid, reason, t)
-
-    def on_watchdog(self, goal, state, t):
-        with self.lock:
-            self.inner.on_watchdog(goal, state, t)
-
-    def on_fixation(self, decision, t):
-        self.target = tuple(decision.targets)
-        if decision.moves:
-            self.pose = (decision.pan, decision.tilt)
-
-    def on_fault(self, kind, info, t):
-        if kind in ("alert", "voltage"):   # a voltage out of range: action "warn"
-            self.alerts.append({**info, "time": info["time"] - self.t0})
-
-
 class _Run:
     """Everything of one start..stop."""
 
-    def __init__(self, server: AttentionServer, metrics: Metrics, recorder: _Recorder,
+    def __init__(self, server: AttentionServer, metrics: Metrics, recorder: StatusRecorder,
                  duration: float | None, counters0: dict[str, int]):
         self.server, self.metrics, self.recorder = server, metrics, recorder
         self.duration = duration
@@ -143,29 +63,34 @@ class AttentionSystem:
     """Clients + server + metrics + the loop's thread over ``graph`` and ``neck``.
 
     ``policy`` is a registered name (``neck simulate --help`` lists them) or a
-    :class:`attention.policies.Policy`; ``faults`` a :class:`attention.faults.FaultPolicy`;
-    ``scenario`` (an :class:`attention.scenario.Scenario`) makes the loop apply its events at
-    their times from the start (what ``neck run`` does), and names the summary. ``clients``
-    limits the stimulus types (default: every registered client), ``client_points`` gives
-    per-type point lists. ``listeners`` are extra :class:`ServerListener` hooks and
-    ``hooks`` callables ``hook(now)`` run at every tick (both on the loop's thread, e.g. to
-    script events in a test); ``server_options`` go to :class:`AttentionServer`.
+    :class:`attention.policies.Policy`; ``faults`` a :class:`attention.faults.FaultPolicy`.
+    ``scenario`` (an :class:`attention.scene.Scene`, such as a loaded scenario file) makes
+    the loop apply its events at their times from the start (what ``neck run`` does) and
+    names the summary. ``clients`` limits the stimulus types (default: every registered
+    client), ``client_points`` gives per-type point lists. ``listeners`` are extra
+    :class:`ServerListener` hooks and ``hooks`` callables ``hook(now)`` run at every tick
+    (both on the loop's thread); ``server_options`` go to :class:`AttentionServer`.
+
+    ``rest`` is where the head goes at the end: ``"config"`` the head file's ``rest`` pose
+    (else it holds), ``None`` hold, ``(pan, tilt)`` there; a run that ended with the torque
+    off, a servo lost or the port failed does not move.
+
     ``reporters`` add keys to the summary as they do for
-    :func:`attention.simulate.simulate`: each is called ``reporter(system, report)`` with
-    this system (its ``scenario``, ``config``, ``dwell``) and the metrics report; the
-    default (``None``) is :func:`attention.bounds.lower_bound_reporter`, so the summary has
-    ``neck simulate --json``'s ``lower_bound_s``, ``lower_bound`` and ``bound_ratio``
-    (null without a scenario, or when its frames move); ``()`` adds nothing.
+    :func:`attention.trials.simulate.simulate`: each is called ``reporter(system, report)``
+    with this system (its ``scenario``, ``config``, ``dwell``) and the metrics report. The
+    default (``None``) is the scene's own - its lower bound: ``neck simulate --json``'s
+    ``lower_bound_s``, ``lower_bound`` and ``bound_ratio`` - and without a scene those
+    keys, null; ``()`` adds nothing.
     """
 
-    def __init__(self, graph: Any, neck: Any, config: Any = None, policy: Policy | str = "paper",
-                 clock: Any = None, *, robot: str | None = None, scenario: Any = None,
+    def __init__(self, graph: Any, neck: Head, config: Any = None, policy: Policy | str = "paper",
+                 clock: Any = None, *, robot: str | None = None, scenario: Scene | None = None,
                  clients: Sequence[str] | None = None, client_points: dict | None = None,
                  faults: FaultPolicy | None = None, rest: Any = "config", dwell: float = 1.0,
                  tick: float = 0.025, seed: int = 0, rest_timeout_s: float = 5.0,
                  listeners: Sequence[ServerListener] = (),
                  hooks: Sequence[Callable[[float], None]] = (), name: str | None = None,
-                 reporters: Sequence[Callable[[Any, Any], dict[str, Any]]] | None = None,
+                 reporters: Sequence[Reporter] | None = None,
                  **server_options: Any):
         missing = [m for m in _GRAPH_METHODS if not callable(getattr(graph, m, None))]
         if missing:
@@ -195,9 +120,8 @@ class AttentionSystem:
         self.listeners = list(listeners)
         self.hooks = list(hooks)
         if reporters is None:
-            from .bounds import lower_bound_reporter
-
-            reporters = (lower_bound_reporter,)
+            reporters = (scenario.summary_reporters() if scenario is not None
+                         else (no_scene_reporter,))
         self.reporters = list(reporters)
         self.name = name or (scenario.name if scenario is not None else "embedded")
         self.server_options = server_options
@@ -324,7 +248,7 @@ class AttentionSystem:
         policy = make_policy(self.policy) if isinstance(self.policy, str) else self.policy
         metrics = Metrics(self.head, settle_velocity=self.server_options.get("settle_velocity",
                                                                              0.05))
-        recorder = _Recorder(metrics, self._lock)
+        recorder = StatusRecorder(metrics, self._lock)
         server = AttentionServer(self.graph, self.neck, config=self.config, policy=policy,
                                  clock=self.clock, robot=self.robot, dwell=self.dwell,
                                  tick=self.tick, seed=self.seed, rest=self.rest,
@@ -333,16 +257,13 @@ class AttentionSystem:
         return _Run(server, metrics, recorder, duration, dict(self.neck.counters))
 
     def _body(self, run: _Run) -> None:
-        from .clients import make_clients
-        from .simulate import ScenarioPump
-
         server = run.server
         try:
             server.claim()
             run.t0 = run.recorder.t0 = self.clock.now()
             run.metrics.start(run.t0)
             if self.scenario is not None:
-                server.tick_hooks.append(ScenarioPump(self.scenario, self.graph, run.t0))
+                server.tick_hooks.append(self.scenario.tick_hook(self.graph, run.t0))
             server.tick_hooks.extend(self.hooks)
             run.clients = make_clients(self.graph, server, clock=self.clock,
                                        points=self.client_points, types=self.client_types,
@@ -406,8 +327,6 @@ class AttentionSystem:
         return {**bus, **run.server.faults.counters()}
 
     def _summarize(self, run: _Run, t_end: float) -> dict[str, Any]:
-        from .simulate import SimulationResult
-
         server = run.server
         with self._lock:
             report = run.metrics.report(t_end, points_ever_unreachable=server.ever_unreachable)
@@ -429,7 +348,7 @@ class AttentionSystem:
             except Exception:             # a report must not cost the run its summary
                 logger.exception("summary reporter %r failed", reporter)
         wall = run.wall if run.t_end is not None else time.perf_counter() - run.wall0
-        return SimulationResult(
+        return RunResult(
             self.name, policy.name or type(policy).__name__,
             t_end - (run.t0 if run.t0 is not None else t_end), report,
             wall, server.cycles, self.seed, self.tick, self.dwell,

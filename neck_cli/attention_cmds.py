@@ -1,7 +1,7 @@
 """``neck simulate``: run an attention scenario on the emulated head in simulated time.
 
 Owns the command line and the printing of one trial; the trial itself is
-:func:`attention.simulate.simulate`. The ``--policy`` choices come from the policy
+:func:`attention.trials.simulate.simulate`. The ``--policy`` choices come from the policy
 registry, so a policy registered later appears here without a change.
 
     neck simulate SCENARIO --policy {paper,round-robin,scan} [--duration S] [--seed N] [--json]
@@ -46,14 +46,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def summary_reporters() -> list:
     """What ``neck simulate`` and ``neck run`` add to the trial's summary, the same for both
     (issue 8): the scene's lower bound (``lower_bound_s``, ``lower_bound``, ``bound_ratio``)."""
-    from attention.bounds import lower_bound_reporter
+    from attention.trials.bounds import lower_bound_reporter
 
     return [lower_bound_reporter]
 
 
 def run_simulate(args: argparse.Namespace) -> int:
-    from attention.scenario import ScenarioError, load_scenario, scenario_path
-    from attention.simulate import simulate
+    from attention.trials.scenario_file import ScenarioError, load_scenario, scenario_path
+    from attention.trials.simulate import simulate
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         print(f"neck simulate: --duration must be a positive number of seconds, "

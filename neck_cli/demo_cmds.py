@@ -1,10 +1,10 @@
 """``neck demo``: the paper's experiments on the emulated head, its Table 1, figures and JSON.
 
 Owns the command line, the progress lines (stderr), the Table-1-shaped printout (stdout)
-and writing the output directory. The trials are :func:`attention.experiments.run_grid`
+and writing the output directory. The trials are :func:`attention.trials.experiments.run_grid`
 (experiment 1 and experiment 2 with one, two and three tables, each with the ``paper``,
 ``round-robin``, ``scan`` and ``coverage`` policies, the whole stack on ``fake://`` in
-simulated time); the figures are :func:`attention.figures.write_figures`.
+simulated time); the figures are :func:`attention.trials.figures.write_figures`.
 
     neck demo [--out DIR] [--duration S | --quick] [--jobs N] [--seed N]
 
@@ -128,7 +128,7 @@ def _out_problem(out: Path) -> str | None:
 
 
 def run_demo(args: argparse.Namespace) -> int:
-    from attention.experiments import run_grid, table_rows
+    from attention.trials.experiments import run_grid, table_rows
 
     duration = QUICK_S if args.quick else args.duration
     if duration is not None and not (math.isfinite(duration) and duration > 0):
@@ -168,7 +168,7 @@ def run_demo(args: argparse.Namespace) -> int:
     results = run_grid(duration=duration, seed=args.seed, jobs=jobs, progress=progress)
     rows = table_rows(results)
     print("  figures ...", file=sys.stderr, flush=True)
-    from attention.figures import write_figures
+    from attention.trials.figures import write_figures
 
     try:
         figures = write_figures(results, out)

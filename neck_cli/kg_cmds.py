@@ -13,7 +13,7 @@ the ``[[nodes]]`` and ``[[edges]]`` of SCENARIO, which is one of two kinds of fi
   are all among ``schema``, ``nodes`` and ``edges``, read by :func:`kg.load_graph`;
 - a scenario: any other file, or the name of a bundled scene, as for ``neck simulate``;
   it is read and validated whole by the same loader
-  (:func:`attention.scenario.load_scenario`), so a scenario ``simulate`` refuses is
+  (:func:`attention.trials.scenario_file.load_scenario`), so a scenario ``simulate`` refuses is
   refused here (exit 2); its events, head and clients are checked but not run.
 
 The rule is the file's top-level keys: a scenario needs ``duration`` and ``robot``, which
@@ -113,12 +113,12 @@ def _seed(name: str):
     A TOML file whose top-level keys are all among ``schema``, ``nodes`` and ``edges`` is
     a kg graph file, read by :func:`kg.load_graph`; anything else (a bundled scene's name
     included) is a scenario, read and validated whole by
-    :func:`attention.scenario.load_scenario` as ``neck simulate`` reads it.
+    :func:`attention.trials.scenario_file.load_scenario` as ``neck simulate`` reads it.
     """
     import tomllib
 
     import kg
-    from attention.scenario import ScenarioError, load_scenario, scenario_path
+    from attention.trials.scenario_file import ScenarioError, load_scenario, scenario_path
 
     path = scenario_path(name)
     try:

@@ -206,7 +206,7 @@ def format_run(s: dict, port: str) -> str:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from attention.scenario import ScenarioError, load_scenario, scenario_path
+    from attention.trials.scenario_file import ScenarioError, load_scenario, scenario_path
     from neck_cli.common import connect_neck
     from neck_driver.errors import ConfigError, LimitError, NeckError, OutsideLimits
 

@@ -4,7 +4,7 @@ planning time.
 
 1. Every bundled scene with every policy (the whole stack on fake:// in simulated time, the
    trials of `neck demo`): max unattended time (seen and observed), mean epoch time, neck
-   rotation, and the ratio of the max to the scene's lower bound (attention.bounds).
+   rotation, and the ratio of the max to the scene's lower bound (attention.trials.bounds).
    The issue's aims, checked on two and three tables: the coverage policy's max unattended
    time at most a third of the paper policy's, and within 1.5 x the lower bound.
 2. Planning time of the coverage policy (`CoveragePolicy.select`: the planner's update and
@@ -30,12 +30,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from attention.experiments import POLICIES, SCENES, run_grid, table_rows  # noqa: E402
 from attention.kinematics import HeadModel  # noqa: E402
 from attention.movetime import MoveTimeModel  # noqa: E402
 from attention.policies import Context, HeadState, PointView  # noqa: E402
 from attention.policies.coverage import CoveragePolicy  # noqa: E402
-from attention.scenario import bundled_scenarios, load_scenario  # noqa: E402
+from attention.trials.experiments import POLICIES, SCENES, run_grid, table_rows  # noqa: E402
+from attention.trials.scenario_file import bundled_scenarios, load_scenario  # noqa: E402
 
 SIZES = (10, 30, 60, 200)
 

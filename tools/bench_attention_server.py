@@ -28,9 +28,9 @@ import numpy as np  # noqa: E402
 from attention.clients import TABLE_POINTS, TableClient  # noqa: E402
 from attention.kinematics import HeadModel  # noqa: E402
 from attention.policies import policy_names  # noqa: E402
-from attention.scenario import bundled_scenarios  # noqa: E402
 from attention.server import AttentionServer  # noqa: E402
-from attention.simulate import build_fake_neck, simulate  # noqa: E402
+from attention.trials.scenario_file import bundled_scenarios  # noqa: E402
+from attention.trials.simulate import build_fake_neck, simulate  # noqa: E402
 from kg import Graph  # noqa: E402
 from neck_driver import profile  # noqa: E402
 from neck_driver.clock import SimClock  # noqa: E402

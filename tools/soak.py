@@ -1,6 +1,6 @@
 """Soak test: hours of simulated attention under faults, with everything checked as it runs.
 
-Runs the whole simulated stack (``attention.simulate.Simulation``: graph, clients, server
+Runs the whole simulated stack (``attention.trials.simulate.Simulation``: graph, clients, server
 with its fault policy, a real ``Neck`` on ``fake://``, emulated servos, ``SimClock``) for
 ``--hours`` simulated hours under a damaged line - ``--byte-error`` of the reply bytes
 corrupted, ``--drop`` of the replies lost, some garbage before replies and truncated ones -

@@ -1,7 +1,8 @@
 """A lower bound on the maximum unattended time that ANY schedule must let some point reach.
 
-Owns: `lower_bound` and its proof. It does not plan: it needs only the points' target poses,
-conservative region extents, the move-time metric and the dwell.
+`lower_bound` needs only the points' target poses, conservative region extents, the
+move-time metric and the dwell; it does not plan. The proof below is what makes the number
+sound: change the code only with it.
 
 Schedule model
 --------------
@@ -84,8 +85,14 @@ from .fovea import as_limits, boxes_overlap, pose_boxes
 from .setcover import solve_set_cover
 from .tour import held_karp, held_karp_path
 
-__all__ = ["LowerBound", "lower_bound", "one_tree_bound", "mst_cost", "region_times",
+__all__ = ["LowerBound", "NOTE", "lower_bound", "one_tree_bound", "mst_cost", "region_times",
            "max_independent_set"]
+
+#: What a reported bound is about (the summary's ``lower_bound.note``).
+NOTE = ("lower bound on the largest gap of dwell-credited attention (any schedule, this "
+        "head, fovea and dwell); the seen metric also counts points passing through the "
+        "fovea during moves and can come out lower. Changing scenes: maximum over static "
+        "phases")
 
 
 @dataclass(frozen=True)

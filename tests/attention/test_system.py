@@ -23,8 +23,8 @@ import pytest
 from attention import AttentionSystem, FaultPolicy, SystemStatus
 from attention.clients import ObjectClient
 from attention.faults import AdapterLost, AlertStop, FaultMonitor, ServoLost, classify
-from attention.scenario import parse_scenario
 from attention.server import ServerListener
+from attention.trials.scenario_file import parse_scenario
 from kg import Graph
 from neck_driver.clock import SimClock
 from neck_driver.control_table import HW_INPUT_VOLTAGE, HW_OVERHEATING, HW_OVERLOAD
@@ -214,7 +214,7 @@ def test_bad_arguments_are_refused_before_anything_runs(sim_head):
 
 
 def test_simulated_run_gives_the_simulate_summary_plus_fault_counters(sim_head):
-    from attention.simulate import simulate
+    from attention.trials.simulate import simulate
 
     neck, bus, clock = sim_head()
     sc = scene(duration=20.0)
@@ -229,8 +229,8 @@ def test_simulated_run_gives_the_simulate_summary_plus_fault_counters(sim_head):
 
 def test_the_summary_is_the_neck_simulate_json_object_lower_bound_included(sim_head):
     # The README's claim: summary() is the `neck simulate --json` object plus the fault keys.
-    from attention.bounds import lower_bound_reporter
-    from attention.simulate import simulate
+    from attention.trials.bounds import lower_bound_reporter
+    from attention.trials.simulate import simulate
 
     neck, bus, clock = sim_head()
     sc = scene(duration=10.0, tables=(("t1", (2.0, 0.0, 0.0)), ("t2", (1.5, 1.5, 0.0))))

@@ -8,7 +8,7 @@ import multiprocessing
 
 import pytest
 
-from attention.experiments import POLICIES, SCENES
+from attention.trials.experiments import POLICIES, SCENES
 from neck_cli.main import main
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -63,12 +63,12 @@ def test_demo_bad_values_exit_2_and_write_nothing(tmp_path, argv):
 @pytest.mark.parametrize("where", ["a file", "under a file"])
 def test_demo_out_that_cannot_be_a_directory_exits_2_naming_the_flag_before_any_trial(
         tmp_path, capsys, monkeypatch, where):
-    import attention.experiments
+    import attention.trials.experiments
 
     def no_trials(*a, **k):
         raise AssertionError("a trial ran before --out was checked")
 
-    monkeypatch.setattr(attention.experiments, "run_grid", no_trials)
+    monkeypatch.setattr(attention.trials.experiments, "run_grid", no_trials)
     target = tmp_path / "results.txt"
     target.write_text("mine\n")
     out = target if where == "a file" else target / "demo"

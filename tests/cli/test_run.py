@@ -149,7 +149,7 @@ def simulate_json(scenario: str, *argv: str) -> dict:
 
 
 def simulate_keys() -> set[str]:
-    return set(simulate_json(str(ROOT / "attention" / "scenarios" / "exp1.toml"),
+    return set(simulate_json(str(ROOT / "attention" / "trials" / "scenarios" / "exp1.toml"),
                              "--duration", "1"))
 
 

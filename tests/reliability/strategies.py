@@ -6,7 +6,7 @@ small scenes.
 velocity up to the model's Velocity Limit, velocity- or time-based profile, optional rest
 pose). ``nasty_floats(lo, hi)`` mixes ordinary values with the ones that break code: NaN,
 infinities, the limits themselves and their neighbours, huge and tiny magnitudes, ints,
-bools. ``scenes()`` draws scenario dictionaries (see ``attention.scenario``).
+bools. ``scenes()`` draws scenario dictionaries (see ``attention.trials.scenario_file``).
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 (or stops) exactly as the fault policy (``attention.faults``) documents, every attend event
 is genuine, and nothing unsafe is written meanwhile.
 
-Every trial is the whole simulated stack (``attention.simulate.Simulation`` on the bundled
+Every trial is the whole simulated stack (``attention.trials.simulate.Simulation`` on the bundled
 ``exp1`` scene, SimClock), observed by ``trials``: a reply filter that damages the line, a
 listener that checks each attend event against the emulated servos' *physical* positions
 and the head's kinematics, and the wire checker drained at every sample.

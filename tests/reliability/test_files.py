@@ -2,7 +2,7 @@
 any moment never leaves a corrupt or half-written file.
 
 * Head configuration files (``neck_driver.config.load_config``) and scenario files
-  (``attention.scenario.load_scenario``) that are malformed, truncated, of the wrong types,
+  (``attention.trials.scenario_file.load_scenario``) that are malformed, truncated, of the wrong types,
   with unknown keys or values out of range raise ``ConfigError`` / ``ScenarioError`` whose
   ``key`` is the dotted path of the entry (and ``path`` the file) - asserted on the
   attributes, never the message. Hypothesis mutates valid files (random configurations, the
@@ -31,7 +31,7 @@ import tomllib
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from attention.scenario import ScenarioError, bundled_scenarios, load_scenario
+from attention.trials.scenario_file import ScenarioError, bundled_scenarios, load_scenario
 from neck_driver.config import HeadConfig, default_config, dumps_config, load_config, save_config
 from neck_driver.errors import ConfigError
 

@@ -3,7 +3,7 @@
 For random head configurations and random sequences of ``Neck`` calls (moves to random,
 NaN, infinite and out-of-range targets with random velocities and durations, stop, torque
 off/on, recover, rest, waits, watchdog settings, hardware alerts, hand moves and switches
-to another configuration), for random small scenes run through ``attention.simulate`` with
+to another configuration), for random small scenes run through ``attention.trials.simulate`` with
 every registered policy, and for random ``neck look`` / ``neck simulate`` arguments, the
 emulator's instruction history holds no Goal Position outside the configured limits, no
 EEPROM write while torque may be on, and no velocity above the joint's maximum (in register
@@ -145,8 +145,8 @@ def _policies():
 @given(scene=sts.scenes(), cfg=sts.head_configs(profiles=("velocity",)),
        policy=st.sampled_from(_policies()), seed=st.integers(0, 3))
 def test_random_scenes_with_every_policy_are_safe_on_the_wire(scene, cfg, policy, seed):
-    from attention.scenario import parse_scenario
-    from attention.simulate import simulate
+    from attention.trials.scenario_file import parse_scenario
+    from attention.trials.simulate import simulate
 
     scene = dict(scene, head=cfg.to_dict())
     scenario = parse_scenario(scene)
@@ -166,8 +166,8 @@ def test_random_scenes_with_every_policy_are_safe_on_the_wire(scene, cfg, policy
 @given(scene=sts.scenes(), policy=st.sampled_from(_policies()))
 def test_random_scenes_in_a_time_based_profile_are_safe(scene, policy):
     """Time-based goals need the start position, so this one checks live, every tick."""
-    from attention.scenario import parse_scenario
-    from attention.simulate import Simulation
+    from attention.trials.scenario_file import parse_scenario
+    from attention.trials.simulate import Simulation
 
     cfg = heads.default_config()
     cfg = dataclasses.replace(cfg, bus=dataclasses.replace(cfg.bus, profile="time"))

@@ -1,6 +1,6 @@
 """Attention trials under injected faults, checked as they run (tests and ``tools/soak.py``).
 
-``run_trial(...)`` assembles the whole simulated stack (``attention.simulate.Simulation``:
+``run_trial(...)`` assembles the whole simulated stack (``attention.trials.simulate.Simulation``:
 graph, clients, server with its fault policy, a real ``Neck`` on ``fake://``, emulated
 servos, ``SimClock``), injects faults, runs it and returns a flat report. Three observers
 run at every server sample:
@@ -33,9 +33,9 @@ from typing import Any
 import numpy as np
 from wire import WireChecker, check_history
 
-from attention.scenario import bundled_scenarios, load_scenario
 from attention.server import ServerListener
-from attention.simulate import Simulation
+from attention.trials.scenario_file import bundled_scenarios, load_scenario
+from attention.trials.simulate import Simulation
 from neck_driver.control_table import Reg
 
 

@@ -7,9 +7,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from attention.points import make_points
-from attention.scenario import parse_scenario
 from attention.server import AttentionServer, ServerListener
-from attention.simulate import Simulation, build_fake_neck
+from attention.trials.scenario_file import parse_scenario
+from attention.trials.simulate import Simulation, build_fake_neck
 from kg import Graph
 from neck_driver.clock import SimClock
 from neck_driver.config import default_config

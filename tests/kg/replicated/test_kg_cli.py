@@ -17,7 +17,7 @@ from kg_replicas import ROOT, endpoint, free_port
 
 from neck_cli.main import main
 
-SCENARIO = ROOT / "attention" / "scenarios" / "exp1.toml"
+SCENARIO = ROOT / "attention" / "trials" / "scenarios" / "exp1.toml"
 
 
 # ``neck kg serve`` with the zero-configuration default endpoint moved to a free port,

@@ -194,7 +194,7 @@ def test_graph_names_separate_graphs(replicas):
 
 
 def test_a_replicated_graph_goes_wherever_a_graph_goes(tmp_path):
-    from attention.scenario import bundled_scenarios, load_scenario
+    from attention.trials.scenario_file import bundled_scenarios, load_scenario
 
     g = ReplicatedGraph(detached=True)
     assert isinstance(g, Graph) and isinstance(g, kg.GraphBase)

@@ -13,9 +13,9 @@ import tomllib
 from attention.kinematics import HeadModel
 from attention.policies import make_policy, policy_names
 from attention.policies.coverage import CoveragePolicy, camera_covers
-from attention.scenario import bundled_scenarios, parse_scenario
 from attention.server import ServerListener
-from attention.simulate import Simulation, simulate
+from attention.trials.scenario_file import bundled_scenarios, parse_scenario
+from attention.trials.simulate import Simulation, simulate
 
 
 def scene_data(name: str = "exp2_two_tables") -> dict:
@@ -48,7 +48,7 @@ class Log(ServerListener):
 def run(data_or_name, duration, policy=None, **kw):
     sc = parse_scenario(data_or_name) if isinstance(data_or_name, dict) else None
     if sc is None:
-        from attention.scenario import load_scenario
+        from attention.trials.scenario_file import load_scenario
         sc = load_scenario(bundled_scenarios()[data_or_name])
     pol = policy or make_policy("coverage", **kw)
     with Simulation(sc, pol) as sim:
@@ -189,5 +189,5 @@ def test_moving_person_is_aimed_ahead_and_followed():
     assert ahead and min(ahead) > 0
     assert report.per_point_max_s["person.ann.0"] < 12.0
     s = simulate(sc, "coverage", duration=5.0,
-                 reporters=[__import__("attention.bounds").bounds.lower_bound_reporter]).summary()
+                 reporters=[__import__("attention.trials.bounds").trials.bounds.lower_bound_reporter]).summary()
     assert s["lower_bound_s"] is None

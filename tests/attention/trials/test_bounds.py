@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 import tomllib
 
-from attention.bounds import phase_bound, scene_lower_bound, scene_phases
 from attention.kinematics import HeadModel
 from attention.movetime import MoveTimeModel
 from attention.planning import CoveragePlanner, ProfileMetric
 from attention.policies.coverage import camera_covers, head_limits
-from attention.scenario import bundled_scenarios, load_scenario, parse_scenario
+from attention.trials.bounds import phase_bound, scene_lower_bound, scene_phases
+from attention.trials.scenario_file import bundled_scenarios, load_scenario, parse_scenario
 from neck_cli.main import main
 
 DWELL = 1.0

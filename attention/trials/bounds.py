@@ -1,38 +1,14 @@
 """The lower bound of a scene's maximum unattended time, through the real camera.
 
-Owns :func:`scene_phases` (the static point sets a scenario goes through), :func:`phase_bound`
-(the bound of one point set under the scenario's head), :func:`scene_lower_bound` (the
-number ``neck simulate --json`` reports as ``lower_bound_s``) and
-:func:`lower_bound_reporter`, the hook for ``attention.simulate.simulate(reporters=...)``.
-The theorem and its proof are :mod:`attention.planning.bound`'s; this module only feeds it
-what a scenario means: which points exist when, where the real head must look for each,
-and which poses' fovea holds them. It does not run trials or judge policies.
-
-How a point set becomes a bound. The points are resolved to the robot frame, aimed with
-:class:`attention.kinematics.HeadModel` (points it cannot aim at within the joint limits
-are left out: no schedule credits them, and a bound for a subset is a bound for all); the
-exact fovea test of the camera (offsets, image-plane tangents) is
-:func:`attention.policies.coverage.camera_covers` with no margin; the regions' extents are
-probed from that test (:func:`attention.planning.probe_extents`, with its 1.15 margin, so
-that the boxes contain the true regions - the bound is sound only then); the metric is the
-head file's profile (:class:`attention.planning.ProfileMetric`), the dwell the server's.
-
-Scenes that change. A scenario whose point set changes over time (experiment 1: a table's
-``want_see`` edge goes and comes back every 30 s) is split into *static phases* between
-events. Each phase's bound is the steady-state bound of its point set: any schedule that
-keeps attending those points has, once every one of them was credited in the phase, a gap
-at least that long. We report the **maximum over the phases** that start before the end of
-the trial, and the phases themselves: for exp1 each phase lasts 30 s, over three times its
-bound, so the schedule has time to reach the regime the bound speaks of. (A phase much
-shorter than its own bound would make the maximum optimistic; such phases are listed with
-``"short": true`` and left out of the maximum.) A scenario in which frames move
-(``Scenario.moving``) has no bound: ``lower_bound_s`` is null.
-
-What the bound is about. It is a bound for *dwell-credited* attention (a point counts as
-attended by a rest of at least one dwell with it in the fovea). The server's *seen* metric
-also counts points that pass through the fovea while the head moves and around the dwell,
-so a policy's ``unattended_s.max`` can come out somewhat lower than the bound; the ratio
-max / bound is still how close to the limit a policy is.
+:func:`scene_lower_bound` is the number ``neck simulate --json`` reports as
+``lower_bound_s``; :func:`lower_bound_reporter` adds it to a summary. The theorem and its
+proof are :mod:`attention.planning.bound`'s; this module feeds it what a scenario means:
+which points exist when (:func:`scene_phases`), where the real head must look for each,
+and which poses' fovea holds them (:func:`phase_bound`). The bound is sound only if the
+regions' boxes contain the true regions, hence the probe's margin. A scene that changes
+is split into static phases and the maximum over the phases long enough to reach their
+steady state is reported; a scene with moving frames has none. docs/design.md
+("The lower bound of a scene") has the reasoning.
 """
 
 from __future__ import annotations
@@ -45,13 +21,17 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Phase", "scene_phases", "phase_bound", "scene_lower_bound", "lower_bound_reporter",
-           "NOTE"]
+from ..clients import make_clients
+from ..kinematics import HeadModel
+from ..movetime import MoveTimeModel
+from ..planning import ProfileMetric, lower_bound, probe_extents
+from ..planning.bound import NOTE
+from ..policies.coverage import camera_covers, head_limits
+from ..scene import no_scene_reporter
+from .scenario import apply_event
 
-NOTE = ("lower bound on the largest gap of dwell-credited attention (any schedule, this "
-        "head, fovea and dwell); the seen metric also counts points passing through the "
-        "fovea during moves and can come out lower. Changing scenes: maximum over static "
-        "phases")
+__all__ = ["NOTE", "Phase", "lower_bound_reporter", "phase_bound", "scene_lower_bound",
+           "scene_phases"]
 
 
 @dataclass(frozen=True)
@@ -101,9 +81,6 @@ def scene_phases(scenario: Any, duration: float | None = None) -> list[Phase]:
     Replays the scenario's events on a scratch graph with the real clients (so exactly the
     points a run would hold), one phase per distinct event time. Moving frames are not
     followed (a moving scenario has no bound anyway)."""
-    from .clients import make_clients
-    from .scenario import apply_event
-
     end = float(scenario.duration if duration is None else duration)
     graph = scenario.build_graph()
     sink = _Collect()
@@ -137,11 +114,6 @@ def phase_bound(config: Any, xyz: np.ndarray, dwell: float) -> dict[str, Any]:
     Returns ``{"bound_s", "argument", "witness" (row indices), "cover_lb", "reachable",
     "exact"}``; cached by the point set, the head and the dwell (one computation per static
     scene, not one per cycle)."""
-    from .kinematics import HeadModel
-    from .movetime import MoveTimeModel
-    from .planning import ProfileMetric, lower_bound, probe_extents
-    from .policies.coverage import camera_covers, head_limits
-
     head = HeadModel.from_config(config)
     model = MoveTimeModel.from_config(config)
     xyz = np.asarray(xyz, dtype=float).reshape(-1, 3)
@@ -199,17 +171,13 @@ def scene_lower_bound(scenario: Any, *, dwell: float = 1.0, duration: float | No
 
 
 def lower_bound_reporter(sim: Any, report: Any) -> dict[str, Any]:
-    """For ``simulate(reporters=[lower_bound_reporter])`` (and ``AttentionSystem``, which
-    reports it by default): ``lower_bound_s``, its detail, and ``bound_ratio`` =
+    """A summary reporter: ``lower_bound_s``, its detail, and ``bound_ratio`` =
     ``unattended_s.max`` / ``lower_bound_s`` (null without a bound).
 
     ``sim`` is anything with ``scenario``, ``config`` (the head actually used) and
-    ``dwell``; without a scenario (an embedded system whose points only its user's graph
-    writes) there is no scene to bound: ``lower_bound_s`` is null."""
+    ``dwell``; without a scenario there is no scene to bound: ``lower_bound_s`` is null."""
     if getattr(sim, "scenario", None) is None:
-        detail = {"choice": "null: no scenario", "note": NOTE, "dwell_s": float(sim.dwell),
-                  "phases": []}
-        return {"lower_bound_s": None, "lower_bound": detail, "bound_ratio": None}
+        return no_scene_reporter(sim, report)
     out = scene_lower_bound(sim.scenario, dwell=sim.dwell, duration=report.duration_s,
                             config=sim.config)
     lb = out["lower_bound_s"]

@@ -7,9 +7,10 @@ import json
 import pytest
 
 from attention.policies import policy_names
-from attention.scenario import bundled_scenarios, load_scenario, parse_scenario
 from attention.server import ServerListener
-from attention.simulate import ScenarioPump, Simulation, simulate
+from attention.trials.scenario import ScenarioPump
+from attention.trials.scenario_file import bundled_scenarios, load_scenario, parse_scenario
+from attention.trials.simulate import Simulation, simulate
 from neck_cli.main import build_parser, main
 
 KEYS = {"policy", "duration_s", "points", "attended", "unattended_s", "unattended_observed_s",
@@ -138,7 +139,7 @@ def test_a_failed_build_leaves_no_bus_behind(monkeypatch):
     import itertools
     import os
 
-    import attention.simulate as simulate_module
+    import attention.trials.simulate as simulate_module
     from neck_driver.fake import get_bus
 
     monkeypatch.setattr(simulate_module, "_RUNS", itertools.count(990001))

@@ -11,7 +11,12 @@ import tomllib
 
 from attention.clients import TABLE_POINTS
 from attention.kinematics import HeadModel
-from attention.scenario import ScenarioError, bundled_scenarios, load_scenario, parse_scenario
+from attention.trials.scenario_file import (
+    ScenarioError,
+    bundled_scenarios,
+    load_scenario,
+    parse_scenario,
+)
 from neck_driver.errors import ConfigError
 
 BASE = {
@@ -146,7 +151,7 @@ def test_a_transform_may_give_its_rotation_as_a_quaternion():
     expected = parse_scenario(as_rpy).build_graph().transform_point([[1.0, 0.0, 0.0]], "t1", "robot")
     assert g.transform_point([[1.0, 0.0, 0.0]], "t1", "robot") == pytest.approx(expected)
     # The moving frame of the set_transform event keeps its quaternion while it moves.
-    from attention.simulate import ScenarioPump
+    from attention.trials.scenario import ScenarioPump
 
     pump = ScenarioPump(s, g)
     pump(3.0)

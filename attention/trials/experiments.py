@@ -78,9 +78,9 @@ def _plan_data(policy: Any) -> dict[str, Any] | None:
 def run_one(scene: str, policy: str, duration: float | None = None, seed: int = 0,
             dwell: float = 1.0) -> dict[str, Any]:
     """One trial of a bundled scene (or a scenario path) with a policy by name."""
+    from ..policies import make_policy
     from .bounds import lower_bound_reporter
-    from .policies import make_policy
-    from .scenario import bundled_scenarios, load_scenario
+    from .scenario_file import bundled_scenarios, load_scenario
     from .simulate import simulate
 
     bundled = bundled_scenarios()
@@ -108,9 +108,9 @@ def scene_picture(scene: str) -> dict[str, Any]:
     """What the scene pictures draw: the head, the tables (the frames placed in the robot
     frame) and the points of the scene's largest static phase, in the robot frame, with
     their target poses; ``static``: the scene has no events."""
+    from ..kinematics import HeadModel
     from .bounds import scene_phases
-    from .kinematics import HeadModel
-    from .scenario import bundled_scenarios, load_scenario
+    from .scenario_file import bundled_scenarios, load_scenario
 
     scenario = load_scenario(bundled_scenarios().get(scene, scene))
     config = scenario.head_config()

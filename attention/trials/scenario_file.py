@@ -1,9 +1,8 @@
-"""Scenario files: the TOML description of a simulated attention trial (a contract).
+"""Scenario files: the TOML description of an attention trial (a contract), read and validated.
 
-Owns parsing and validation of the format below into a :class:`Scenario`, and building its
-initial knowledge graph (:meth:`Scenario.build_graph`). It does not run anything
-(:mod:`attention.simulate` does) and does not own the head file format
-(``neck_driver.config``) or the graph rules (``kg``)::
+:func:`load_scenario` and :func:`parse_scenario` turn the format below into a
+:class:`attention.trials.scenario.Scenario`; :func:`scenario_path` resolves a command's
+SCENARIO argument (a file, or a bundled scene's name such as ``exp1``)::
 
     schema = 1
     duration = 120.0                 # simulated seconds (> 0)
@@ -41,7 +40,6 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -49,11 +47,12 @@ import tomllib
 
 from neck_driver.errors import ConfigError
 
-__all__ = ["Scenario", "EdgeSpec", "EventSpec", "ScenarioError", "load_scenario", "parse_scenario",
-           "ACTIONS", "bundled_scenarios", "scenario_path"]
+from .scenario import ACTIONS, EdgeSpec, EventSpec, Scenario, apply_edge, apply_event
+
+__all__ = ["Scenario", "ScenarioError", "bundled_scenarios", "load_scenario", "parse_scenario",
+           "scenario_path"]
 
 SCHEMA = 1
-ACTIONS = ("add_node", "remove_node", "add_edge", "remove_edge", "set_transform")
 _TOP_KEYS = {"schema", "duration", "robot", "head", "nodes", "edges", "events", "clients"}
 _ACTION_KEYS = {
     "add_node": ({"id", "type"}, set()),
@@ -71,107 +70,6 @@ class ScenarioError(ConfigError):
 def _err(key: str, message: str, path: str | None) -> ScenarioError:
     where = f"{path}: " if path else ""
     return ScenarioError(f"{where}{key}: {message}", key=key, path=path)
-
-
-@dataclass(frozen=True)
-class EdgeSpec:
-    """A text edge (``content`` set) or a transform edge (``xyz`` and ``rpy`` or ``quat``:
-    a quaternion ``(x, y, z, w)`` replaces ``rpy``, which is then None)."""
-
-    source: str
-    target: str
-    content: str | None = None
-    xyz: tuple[float, float, float] | None = None
-    rpy: tuple[float, float, float] | None = (0.0, 0.0, 0.0)
-    quat: tuple[float, float, float, float] | None = None
-
-    @property
-    def is_transform(self) -> bool:
-        return self.content is None
-
-    @property
-    def rotation(self) -> dict[str, tuple[float, ...]]:
-        """The rotation as ``set_transform`` keywords: ``{"quat": ...}`` or ``{"rpy": ...}``."""
-        return {"quat": self.quat} if self.quat is not None else {"rpy": self.rpy}
-
-
-@dataclass(frozen=True)
-class EventSpec:
-    at: float
-    action: str
-    index: int
-    id: str | None = None
-    type: str | None = None
-    edge: EdgeSpec | None = None
-    velocity: tuple[float, float, float] | None = None
-
-    @property
-    def key(self) -> str:
-        return f"events[{self.index}]"
-
-
-@dataclass
-class Scenario:
-    duration: float
-    robot: str
-    nodes: list[tuple[str, str]]
-    edges: list[EdgeSpec]
-    events: list[EventSpec]
-    head: Any = None                                 # a HeadConfig, or None for the default
-    client_points: dict[str, list[tuple[float, float, float]]] = field(default_factory=dict)
-    path: str | None = None
-    name: str = "scenario"
-
-    def build_graph(self, graph: Any = None) -> Any:
-        """The initial graph (a new ``kg.Graph`` unless one is given)."""
-        from kg import Graph
-
-        g = Graph() if graph is None else graph
-        for node_id, node_type in self.nodes:
-            g.add_node(node_id, node_type)
-        for e in self.edges:
-            apply_edge(g, e)
-        return g
-
-    def head_config(self) -> Any:
-        if self.head is not None:
-            return self.head
-        from neck_driver.config import default_config
-
-        return default_config()
-
-    @property
-    def moving(self) -> bool:
-        """True if any frame moves (a velocity) or any transform changes after the start."""
-        return any(ev.action == "set_transform"
-                   or (ev.action == "add_edge" and ev.edge is not None and ev.edge.is_transform)
-                   for ev in self.events)
-
-
-def apply_edge(graph: Any, e: EdgeSpec) -> None:
-    if e.is_transform:
-        graph.set_transform(e.source, e.target, xyz=e.xyz, **e.rotation)
-    else:
-        graph.add_edge(e.source, e.target, e.content)
-
-
-def apply_event(graph: Any, ev: EventSpec, xyz: tuple[float, float, float] | None = None) -> None:
-    """Apply one event to ``graph`` (``xyz`` overrides a set_transform's start pose)."""
-    if ev.action == "add_node":
-        graph.add_node(ev.id, ev.type)
-    elif ev.action == "remove_node":
-        graph.remove_node(ev.id)
-    elif ev.action == "add_edge" or ev.action == "set_transform":
-        e = ev.edge
-        if xyz is not None:
-            e = replace(e, xyz=xyz)
-        apply_edge(graph, e)
-    elif ev.action == "remove_edge":
-        e = ev.edge
-        if e.is_transform:
-            graph.remove_transform(e.source, e.target)
-        else:
-            graph.remove_edge(e.source, e.target, e.content)
 
 
 # -- parsing -------------------------------------------------------------------------------
@@ -322,7 +220,7 @@ def _head(v: Any, base_dir: Path | None, path: str | None) -> Any:
 
 
 def _client_points(v: Any, path: str | None) -> dict[str, list[tuple[float, float, float]]]:
-    from .clients import CLIENTS
+    from ..clients import CLIENTS
 
     out = {}
     for type_name, spec in _table(v, "clients", path).items():

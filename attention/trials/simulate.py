@@ -1,0 +1,159 @@
+"""Simulated trials of the whole stack: scenario -> graph -> clients -> server -> Neck -> fake bus.
+
+:func:`simulate` runs one trial (:class:`Simulation` is the assembled stack) and returns
+its :class:`attention.summary.RunResult`. Nothing is short-circuited: the clock is a
+``SimClock``, the head a real ``neck_driver.neck.Neck`` on ``fake://NAME``, a ``FakeBus``
+of two emulated servos registered for this run only and moving on the same clock; so the
+server's waits, the profile's move times and the measured states are the driver's. The
+metrics' resolution is the server's tick: the state is sampled at least every tick, and
+exactly at arrivals, dwell ends and scenario events.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from neck_driver.neck import Neck
+
+from ..clients import AttentionClient, make_clients
+from ..kinematics import HeadModel
+from ..metrics import Metrics, Report
+from ..policies import Policy, make_policy
+from ..server import AttentionServer
+from ..summary import MetricsRecorder, RunResult
+from .scenario import Scenario
+from .scenario_file import load_scenario
+
+__all__ = ["Simulation", "build_fake_neck", "simulate"]
+
+_RUNS = itertools.count(1)
+
+
+def build_fake_neck(config: Any, clock: Any, *, seed: int = 0,
+                    servo_options: dict[str, dict[str, Any]] | None = None) -> tuple[Neck, str]:
+    """A real ``Neck`` on a fresh ``fake://`` bus of two emulated servos; returns
+    (neck, bus name). Unregister the name with ``neck_driver.fake.unregister_bus``.
+
+    ``servo_options`` maps ``"pan"``/``"tilt"`` to extra ``EmulatedServo`` arguments
+    (e.g. ``stops`` for hard stops that block the head, in tests of the watchdog).
+    """
+    from neck_driver.fake import EmulatedServo, FakeBus, register_bus
+
+    opts = servo_options or {}
+    servos = [EmulatedServo(j.id, j.model, baud=config.bus.baud, **opts.get(name, {}))
+              for name, j in (("pan", config.pan), ("tilt", config.tilt))]
+    bus = FakeBus(servos, clock=clock, seed=seed)
+    name = f"attention-sim-{os.getpid()}-{next(_RUNS)}"
+    register_bus(name, bus)
+    try:
+        neck = Neck.connect(f"fake://{name}", config, clock=clock)
+    except BaseException:
+        from neck_driver.fake import unregister_bus
+
+        unregister_bus(name)
+        raise
+    return neck, name
+
+
+class Simulation:
+    """The assembled stack of one trial (exposed so that tools can inspect it)."""
+
+    def __init__(self, scenario: Scenario, policy: Policy | str = "paper", *, seed: int = 0,
+                 dwell: float = 1.0, tick: float = 0.025, record_timeline: bool = False,
+                 settle_velocity: float = 0.05,
+                 servo_options: dict[str, dict[str, Any]] | None = None, **server_options: Any):
+        from neck_driver.clock import SimClock
+
+        self.scenario = scenario
+        self.config = scenario.head_config()
+        self.clock = SimClock()
+        self.graph = scenario.build_graph()
+        self.policy = make_policy(policy) if isinstance(policy, str) else policy
+        self.neck, self.bus_name = build_fake_neck(self.config, self.clock, seed=seed,
+                                                   servo_options=servo_options)
+        self.clients: list[AttentionClient] = []
+        self.server = None
+        try:
+            from neck_driver.fake import get_bus
+
+            self.bus = get_bus(self.bus_name)
+            self.head = HeadModel.from_config(self.config)
+            self.metrics = Metrics(self.head, settle_velocity=settle_velocity,
+                                   record_timeline=record_timeline)
+            self.server = AttentionServer(
+                self.graph, self.neck, config=self.config, policy=self.policy, clock=self.clock,
+                robot=scenario.robot, dwell=dwell, tick=tick, seed=seed,
+                settle_velocity=settle_velocity, listeners=[MetricsRecorder(self.metrics)],
+                **server_options)
+            self.t0 = self.clock.now()
+            self.metrics.start(self.t0)
+            self.pump = scenario.tick_hook(self.graph, self.t0)
+            self.clients = make_clients(self.graph, self.server, clock=self.clock,
+                                        points=scenario.client_points)
+            self.server.tick_hooks.append(self.pump)
+        except BaseException:
+            self.close()
+            raise
+        self.seed, self.dwell, self.tick = seed, dwell, tick
+
+    def run(self, duration: float) -> Report:
+        self.server.start()
+        self.server.run_until(self.t0 + duration)
+        return self.metrics.report(self.t0 + duration,
+                                   points_ever_unreachable=self.server.ever_unreachable)
+
+    def close(self) -> None:
+        from neck_driver.fake import unregister_bus
+
+        for c in self.clients:
+            c.close(remove_points=False)
+        if self.server is not None:
+            self.server.close()
+        try:
+            self.neck.close()
+        finally:
+            unregister_bus(self.bus_name)
+
+    def __enter__(self) -> Simulation:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def simulate(scenario: Scenario | str | Path, policy: Policy | str = "paper", *,
+             duration: float | None = None, seed: int = 0, dwell: float = 1.0,
+             tick: float = 0.025, record_timeline: bool = False,
+             reporters: Sequence[Callable[[Simulation, Report], dict[str, Any]]] = (),
+             **server_options: Any) -> RunResult:
+    """Run one trial in simulated time and return its metrics.
+
+    ``scenario`` is a :class:`Scenario` or a path (loaded and validated first: a bad file
+    raises :class:`attention.trials.scenario_file.ScenarioError` before anything is built).
+    ``duration`` overrides the scenario's. Each of ``reporters`` is called with the
+    finished :class:`Simulation` and its report, before the stack is closed; the keys it
+    returns join the summary (e.g. a lower bound of the scene). ``server_options`` go to
+    :class:`AttentionServer` (``arrive_tolerance``, ``watchdog_s``, ``rest``, ...).
+    """
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    duration = scenario.duration if duration is None else float(duration)
+    if not duration > 0:
+        raise ValueError(f"duration must be > 0 s, got {duration}")
+    wall0 = time.perf_counter()
+    with Simulation(scenario, policy, seed=seed, dwell=dwell, tick=tick,
+                    record_timeline=record_timeline, **server_options) as sim:
+        report = sim.run(duration)
+        wall = time.perf_counter() - wall0
+        name = sim.policy.name or type(sim.policy).__name__
+        cycles = sim.server.cycles
+        extra: dict[str, Any] = {}
+        for reporter in reporters:
+            extra.update(reporter(sim, report))
+    return RunResult(scenario.name, name, duration, report, wall, cycles, seed, tick, dwell,
+                     scenario.moving, extra)
