@@ -1,41 +1,15 @@
-"""`CoveragePlanner`: the state of the coverage policy (fixations, tour, cursor) across updates.
+"""`CoveragePlanner`: the coverage policy's fixations, tour and cursor, kept across updates.
 
-Owns: turning each update of the point set into a plan (full build the first time or when
-asked, incremental repair otherwise), the cyclic cursor that says where to look next with
-the paper's fairness, and aiming at moving points. It does not talk to the neck, the graph
-or the server; it is fed plain arrays and callables and is deterministic.
-
-Update. `update(point_ids, poses, ...)` diffs against the previous call:
-* removed points leave their fixation; an emptied fixation is spliced out of the tour;
-* a moved point that its fixation still holds stays, and the fixation re-centres on its
-  members; one it no longer holds is detached and placed again like a new point;
-* new (and detached, and previously unreachable but moved) points are first given to an
-  existing fixation that already holds them, otherwise grouped among themselves by the set
-  cover of `fixations.py`, each group merged into an existing fixation when a shifted pose
-  holds both (cheapest in extra travel), else inserted as a new fixation at its cheapest
-  place in the tour;
-* the fixations near a change (their points' boxes touch) are tried for dissolving: when
-  the other fixations can take all of a fixation's points for less extra travel than the
-  dwell and legs it costs, it goes (this keeps the cover near minimum as points churn);
-* a few best-improvement Or-opt / 2-opt moves polish the tour from where it is; they never
-  flip its direction. `rebuild=True` (or the first call) plans from scratch and orients the
-  new tour like the old one.
-
-Cursor and fairness (`cursor.py`). `next_fixation` walks the tour cyclically from the last
-fixation it returned. Each point is credited (for fairness) by the one fixation it is assigned to; a
-fixation is skipped while all its points were already credited in this cycle, and a new
-cycle starts only when every current point has been. So within a cycle no point is
-credited twice before every other point was once, also across repairs (a new point joins
-the current cycle). After a repair the walk continues with the successor of the last
-fixation in the new tour (if that fixation was removed, with its old successor). At run
-time the server may still credit every point in the fovea during a dwell; report such
-extra credits with `mark_attended` (the paper's rule 3) and the walk skips what is done.
-
-Moving points. With `velocities` (rad/s of the target poses), `next_fixation` aims the
-fixation at where its points will be when the head arrives: aim = pose + v (move_time +
-lead), iterated to a fixed point (at most 4 rounds), v the mean velocity of the fixation's
-points. The poses of an update are taken as "now": call `update` right before
-`next_fixation`.
+Each `update` of the point set gives a `Plan`: a full build the first time or when asked
+(`rebuild=True`; the new tour is oriented like the old one), else an incremental repair
+(`repair.py`: removed points leave, moved points re-centre or are placed again, new
+points join a fixation that holds them or get one, near-redundant fixations dissolve,
+a few Or-opt / 2-opt moves polish the tour without flipping it). `next_fixation` walks the
+tour cyclically with the paper's fairness (`cursor.py`): no point is credited twice
+before every other point was once, across repairs too; `mark_attended` reports extra
+credits (the paper's rule 3). With velocities it aims ahead (`aim.py`). Pure and
+deterministic: plain arrays and callables in, no neck, graph or server. docs/design.md
+("The coverage planner") has the rules in full.
 """
 
 from __future__ import annotations
@@ -44,9 +18,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .aim import lead_aim
 from .cursor import Cursor
+from .extents import ExtentCache
 from .fixations import plan_fixations
-from .fovea import as_limits, clamp_to_limits, pose_boxes, probe_extents
+from .fovea import as_limits, pose_boxes
 from .metric import move_time_matrix
 from .plan import Fixation, Plan, Target
 from .repair import (
@@ -61,7 +37,7 @@ from .repair import (
 from .slide import slide_poses
 from .tour import cheapest_insertion, direction_vote, improve, legs, orient_like, solve_tour
 
-__all__ = ["CoveragePlanner", "Plan", "Fixation", "Target"]   # the records live in plan.py
+__all__ = ["CoveragePlanner", "Fixation", "Plan", "Target"]
 
 
 class CoveragePlanner:
@@ -106,35 +82,11 @@ class CoveragePlanner:
         self._next_key = 0
         self._cursor = Cursor()
         self._plan: Plan | None = None
-        self._probe_cache: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._extents_cache = ExtentCache(pose_tol)
 
     # ------------------------------------------------------------------ inputs
     def _mm(self, A, B) -> np.ndarray:
         return move_time_matrix(self.metric, A, B)
-
-    def _extents_for(self, ids, targets, covers, extents) -> np.ndarray:
-        if extents is not None:
-            e = np.array(extents, dtype=float).reshape(-1, 2)
-            if len(e) != len(ids):
-                raise ValueError("extents must have one row per point")
-            return e
-        if self.fovea is not None and hasattr(self.fovea, "half_extents"):
-            return np.asarray(self.fovea.half_extents(targets), dtype=float)
-        # Black-box covers: probe only points that are new or moved since the last probe.
-        out = np.zeros((len(ids), 2))
-        todo = []
-        for i, pid in enumerate(ids):
-            hit = self._probe_cache.get(pid)
-            if hit is not None and np.allclose(hit[0], targets[i], atol=self.pose_tol, rtol=0):
-                out[i] = hit[1]
-            else:
-                todo.append(i)
-        if todo:
-            out[todo] = probe_extents(covers, targets, idx=todo)
-            for i in todo:
-                self._probe_cache[ids[i]] = (targets[i].copy(), out[i].copy())
-        self._probe_cache = {pid: self._probe_cache[pid] for pid in ids}
-        return out
 
     # ------------------------------------------------------------------ update
     def update(self, point_ids: Sequence[str], poses, *, velocities=None, covers=None,
@@ -163,7 +115,7 @@ class CoveragePlanner:
             if self.fovea is None:
                 raise ValueError("no covers given and the planner has no fovea model")
             covers = self.fovea.bind(targets)
-        ext = self._extents_for(ids, targets, covers, extents)
+        ext = self._extents_cache.extents(ids, targets, covers, extents, self.fovea)
         old_ids, old_targets, old_ext = self._ids, self._targets, self._extents
         self._ids, self._targets, self._vel, self._extents, self._covers = (
             ids, targets, vel, ext, covers)
@@ -406,22 +358,10 @@ class CoveragePlanner:
         return Target(fx, (float(aim[0]), float(aim[1])), eta, credit, self._cursor.cycle)
 
     def _aim(self, fix: Fix, current_pose) -> tuple[np.ndarray, float]:
-        aim = fix.pose.copy()
         cur = None if current_pose is None else np.asarray(current_pose, dtype=float)
-        eta = 0.0 if cur is None else float(self._mm(cur[None], aim[None])[0, 0])
-        if self._vel is not None and fix.members and cur is not None:
-            v = self._vel[fix.members].mean(axis=0)
-            if np.any(v):
-                # Fixed-point iteration aim = pose + v (eta(aim) + lead); it contracts when
-                # the points are slower than the head, a few rounds are plenty.
-                for _ in range(4):
-                    new = clamp_to_limits(fix.pose + v * (eta + self.lead_s), self.limits)
-                    done = np.max(np.abs(new - aim)) < 1e-4
-                    aim = new
-                    eta = float(self._mm(cur[None], aim[None])[0, 0])
-                    if done:
-                        break
-        return aim, eta
+        v = (self._vel[fix.members].mean(axis=0)
+             if self._vel is not None and fix.members else None)
+        return lead_aim(fix.pose, v, cur, self._mm, self.lead_s, self.limits)
 
     def mark_attended(self, point_ids) -> None:
         """Count extra credits in the current cycle (e.g. points the server saw in the fovea)."""
