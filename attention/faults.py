@@ -1,67 +1,26 @@
 """Faults while the attention loop runs: the policy, its bookkeeping, and the errors that end a run.
 
-Owns :class:`FaultPolicy` (the documented policy, as data), :class:`FaultMonitor` (its state
-during one run: counters, the current failure streak, the recovery budget, the alert log)
-and :class:`FaultStop` with its subclasses, the errors that end a run. The server applies
-the policy (:meth:`attention.server.AttentionServer.handle_fault`), so simulated runs and
-real runs share it. It does not talk to the neck, retry transactions (the bus does) or
-print anything.
+:class:`FaultPolicy` is the policy as data, :class:`FaultMonitor` its state during one run
+(counters, the failure streak, the recovery budget, the alert log), :class:`FaultStop` and
+its subclasses the errors that end a run. The server applies it, so simulated and real
+runs share it. The policy in full (defaults in brackets; docs/design.md, "Faults", has
+the reasons):
 
-The policy (defaults in brackets):
-
-* **Transient communication errors.** A lost or corrupt reply is retried by the bus
-  (``[bus] retries``, default 2) and counted there (``retries``, ``timeouts``, ``corrupt``).
-  A transaction that still fails ends the current cycle; the failure is logged and counted
-  (``failed_cycles``) and the loop keeps its rate: it goes on ticking every ``tick``
-  seconds, running scenario hooks and reading the head, and resumes its cycles with the
-  first good read. Nothing is credited from a failed cycle after the failure.
-* **A servo that stops answering.** Failures in a row form a streak. When the streak has
-  lasted ``lost_after_s`` [2.0 s] *and* counts ``lost_after_failures`` [3] failed
-  transactions, the servo is gone: :class:`ServoLost`. A damaged reply (``CorruptPacket``)
-  or an error status is an answer, not silence: the grace period of that servo starts
-  again from it (a noisy line is ridden out, not taken for a lost servo). A servo that
-  answers again within
-  the grace period ends the streak (``outages`` counts such returns); if it was silent for
-  ``reconfigure_after_s`` [0.5 s] or more it may have lost power, so the configuration is
-  re-applied and torque is turned on holding the present position before the cycles resume.
-* **The adapter disappears** (an unplugged USB adapter: the port itself fails, a
-  ``PortError``): the run ends at once with :class:`AdapterLost`; no grace, the device is
-  gone and would have to be reopened.
-* **Hardware alerts** (Hardware Error Status flags: overload, overheating, input voltage,
-  motor encoder, electrical shock) are detected on the first state read that carries
-  them (every read of the loop, at least once a tick) and on a move refused for a latched
-  alert. Each is logged with the joint and the decoded flags and recorded. An alert
-  whose flags are all in ``recover_alerts`` [overload: a blocked or held head] is
-  recovered - the joint is rebooted, the configuration re-applied, torque turned on
-  holding position, and the loop resumes - at most ``max_recoveries`` [3] times in any
-  ``recovery_window_s`` [60 s]. Any other alert (overheating and a bad supply are not
-  cured by a reboot), or one past the budget, stops the run safely: torque off on both
-  joints, :class:`AlertStop`.
-* **A target behind a hard stop.** An overload usually means the head pushed against a
-  mechanical stop on its way to the fixation's targets, and would again at once. So after
-  an overload recovery the targets of the latest move are *blocked* for ``blocked_s``
-  [30 s], and so, if the overloaded joint had stopped short of the goal, is every point
-  beyond the position where it stopped (behind the same stop: a table past the stop
-  costs one overload, not one per point). Blocked points are reported as unreachable
-  (reason ``"blocked: overload"``: the listeners' ``on_unreachable`` and the summary's
-  ``unreachable`` list), are neither targeted nor credited, and the loop goes on with the
-  other points; after the cool-down they are tried again (and join the current round;
-  a stop still there overloads and blocks them again, within the recovery budget).
-  ``blocked`` counts the overloads that blocked points; ``blocked_s = 0`` turns this off.
-* **Input voltage out of range, without an alert.** With the factory Shutdown setting
-  (0x34) a servo raises no alert for a bad supply, so the policy watches the measured
-  Present Input Voltage of every state read: a joint outside ``voltage_window`` [``None``:
-  its model's Min/Max Voltage Limit range, 6.0..14.0 V for the XL430-W250, 9.5..16.0 V for
-  the XM430; the driver does not expose the servos' configured limits] for
-  ``voltage_reads`` [2] reads in a row is logged as a warning with the joint and the
-  voltage, counted (``voltage_warnings``) and shown with the alerts (``action``
-  ``"warn"``), once per excursion. The run keeps going: that is a documented choice - the
-  servo's own shutdown (Shutdown's input voltage bit, then an ``AlertStop``) covers the
-  hard case when it is enabled.
-* **A client that raises** (its graph callback) is logged with the exception's type and
-  the client's name, and that client alone is disabled: it unsubscribes and its points
-  leave the server (they would never be updated again); the rest keeps running
-  (``client_errors``, see :class:`attention.clients.AttentionClient`).
+* a transaction that fails after the bus's retries ends the cycle; the loop keeps its
+  rate, reading the head every tick, and resumes with the first good read;
+* a servo silent for ``lost_after_s`` [2.0 s] *and* ``lost_after_failures`` [3] failed
+  transactions is lost (:class:`ServoLost`); a damaged reply is an answer, not silence;
+  one that answers within the grace period resumes, reconfigured if it was silent for
+  ``reconfigure_after_s`` [0.5 s];
+* a failing port ends the run at once (:class:`AdapterLost`);
+* a hardware alert whose flags are all in ``recover_alerts`` [overload] is recovered at
+  most ``max_recoveries`` [3] times in ``recovery_window_s`` [60 s]; any other, or one past
+  the budget, turns the torque off and stops (:class:`AlertStop`);
+* after an overload recovery the move's targets, and the points beyond where the joint
+  stopped, are unreachable (``"blocked: overload"``) for ``blocked_s`` [30 s; 0: off];
+* an input voltage outside ``voltage_window`` [the model's range] for ``voltage_reads``
+  [2] reads in a row is a warning; the run goes on;
+* a client whose graph callback raises is disabled alone, and its points leave.
 """
 
 from __future__ import annotations

@@ -1,49 +1,11 @@
 """Head kinematics: where a 3D point must put the pan and tilt joints, and what the camera sees.
 
-Owns :class:`HeadModel`, the geometric model of the pan-tilt head built from the head
-configuration (``config.geometry``, ``config.camera`` and the joint limits), with
-
-* :meth:`HeadModel.aim` - the exact pan and tilt that put robot-frame points on the
-  camera's optical axis, vectorised over ``(N, 3)`` arrays, with a per-point reason when a
-  point cannot be aimed at within the joint limits (nothing is clamped);
-* :meth:`HeadModel.camera_pose` / :meth:`HeadModel.to_camera` - the forward model;
-* :meth:`HeadModel.in_fovea` - the fovea test.
-
-It does not own move timing (:mod:`attention.movetime`), frames other than the robot's
-(the server resolves points through the graph first) or anything that talks to a servo.
-
-Model (DESIGN.md conventions: x forward, y left, z up; pan about +z, positive left; tilt
-is elevation, positive up; zero/zero looks along +x, level)::
-
-    C(pan, tilt) = p0 + Rz(pan) (t + Ry(-tilt) c)         camera centre
-    d(pan, tilt) = Rz(pan) Ry(-tilt) x = Rz(pan) (cos tilt, 0, sin tilt)
-
-with ``p0`` the pan axis in the robot frame, ``t`` the tilt axis from the pan axis (in the
-frame turned by pan) and ``c`` the camera from the tilt axis (turned by pan and tilt). The
-camera frame is the pan-and-tilt-turned frame at C: x along the optical axis, y left, z up.
-
-Inverse, in closed form (two planar problems; exact, no small-angle shortcut):
-
-1. Pan. Tilt does not change the lateral (y) coordinate, so in the pan frame the point
-   must sit at y = e = t_y + c_y. With q = P - p0, rho = |q_xy| and alpha = atan2(q_y, q_x):
-   rho sin(alpha - pan) = e, so pan = alpha - asin(e / rho) (the root with the point in
-   front, q'_x = h = sqrt(rho^2 - e^2) > 0). Needs rho >= |e|.
-2. Tilt, in the pan frame's x-z plane, about the tilt axis: the point is at
-   u = (h - t_x, q_z - t_z). Its height above the optical axis in the tilted frame is
-   r sin(beta - tilt) with r = |u|, beta = atan2(u_z, u_x); it must equal c_z, so
-   tilt = beta - asin(c_z / r). The elevation therefore comes from the horizontal range h,
-   not from x. The point must also lie ahead of the lens: sqrt(r^2 - c_z^2) > c_x.
-
-Of the two pan roots, only the one that faces the point with |tilt| < 90 deg is used
-(the other needs the head flipped over the top); a pan outside the limits is retried
-2 pi away before the point is declared out of range.
-
-Fovea. A point is in the fovea when, in the camera frame (v_x > 0 ahead), both
-|v_y / v_x| <= fovea * tan(hfov / 2) and |v_z / v_x| <= fovea * tan(vfov / 2). These are
-image-plane tangents, not angles: the paper's fovea is "the central area of the image, half
-its size", i.e. a centred rectangle of pixels, and a pinhole camera's pixel coordinates are
-proportional to those tangents. For 58 x 45 deg and fovea 0.5 the half-widths are 15.5 x
-11.9 deg (the angle rule fovea * fov / 2 would give 14.5 x 11.25 deg).
+:class:`HeadModel`, built from the head file (geometry, camera, joint limits), gives the
+exact pan and tilt that put robot-frame points on the optical axis (:meth:`HeadModel.aim`,
+vectorised, closed form), the forward camera pose and the fovea test. The rules: nothing
+is clamped - a point that cannot be aimed at within the joint limits gets a reason; and
+the fovea is a rectangle of image-plane tangents (the paper's "central area of the image,
+half its size"), not of angles. docs/design.md ("Kinematics") derives the model.
 """
 
 from __future__ import annotations

@@ -1,30 +1,11 @@
-"""Online metrics of an attention trial, as defined in the reference (attention.md).
+"""Online metrics of an attention trial: how long points go unattended, epochs, rotation.
 
-Owns :class:`Metrics`, which is fed while a trial runs - point lifetimes, samples of the
-measured head state with the points' robot-frame positions, attend events, unreachable
-points - and :meth:`Metrics.report`, the numbers of a trial. It does not own the fovea
-geometry (:class:`attention.kinematics.HeadModel` decides *seen*), the sampling schedule
-(the server samples at its tick period) or printing.
-
-Definitions:
-
-* *seen*: the point projects inside the fovea of the measured camera pose.
-  *observed*: seen while the neck is settled, |pan velocity| and |tilt velocity| both
-  below ``settle_velocity`` (a sharp image).
-* Unattended interval: from the moment a point leaves the fovea (or is created) to the
-  moment it next enters it. An interval still open at the end of the trial counts up to
-  the end; one open when its point is removed counts up to the removal. Zero-length
-  intervals (a point created inside the fovea) are not intervals. The same for observed.
-* Epochs: an epoch starts at the first point's creation (or when the previous epoch ends)
-  and ends at the first moment every current point has been attended (an attend event,
-  as the server credits them) since the epoch started or since the point joined; a point
-  removed before being attended no longer holds it up. If every point goes away the open
-  epoch is dropped and a new one starts with the next point.
-* Fovea fraction: the share of the trial with at least one point seen.
-* Rotation: the sum over samples of |d pan| + |d tilt| of the measured joints (radians).
-
-Resolution: state is sampled at discrete times; a sample's state holds until the next
-(zero-order hold), so every time above is exact to one sample period.
+:class:`Metrics` is fed while a run goes (point lifetimes, samples of the measured state
+with the points' robot-frame positions, attend events, unreachable points) and
+:meth:`Metrics.report` gives the numbers so far without changing them. *Seen* means inside
+the fovea of the measured camera pose, *observed* seen with both joints settled. A
+sample's state holds until the next (zero-order hold), so every time is exact to one
+sample period. docs/design.md ("Crediting") defines each number.
 """
 
 from __future__ import annotations

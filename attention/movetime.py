@@ -1,18 +1,12 @@
 """The move-time metric between head poses, vectorised for policies and planners.
 
-Owns :class:`MoveTimeModel`: seconds for the head to go from one (pan, tilt) to others
-when both joints start together, each under its velocity-based trapezoidal profile at the
-configured ``max_velocity`` and ``max_acceleration``; the move takes as long as the slower
-joint. It is the SI formula of :func:`neck_driver.profile.move_time` (2 sqrt(D/a) below
-D = v^2/a, D/v + v/a above) applied to numpy arrays, plus the joint's
-``timing_excess_s``; the tests hold it equal to that function.
-
-It is a metric on poses (symmetric, zero only on the diagonal, and the triangle
-inequality holds because each joint's time is a concave increasing function of distance
-and a max of metrics is a metric), so tour heuristics and bounds can rely on it.
-
-It does not own what the driver actually commands: the server waits for the arrival time
-``Neck.move_to`` returns; this model is only used to rank and plan.
+:class:`MoveTimeModel` gives the seconds for the head to go from one (pan, tilt) to others,
+both joints starting together under their velocity-based trapezoidal profiles, the slower
+one deciding, plus each joint's ``timing_excess_s``: the formula of
+:func:`neck_driver.profile.move_time` on numpy arrays (the tests hold the two equal). It
+is a metric on poses (proof in :mod:`attention.planning.metric`), so tours and bounds may
+use the triangle inequality. It only ranks and plans: the server waits for the arrival
+time the head predicts.
 """
 
 from __future__ import annotations

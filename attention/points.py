@@ -1,16 +1,10 @@
 """Attention points: the records clients send and the id scheme the server removes by.
 
-Owns :class:`AttentionPoint` (one point of one stimulus instance, stamped in a frame),
-the id scheme ``type.instance.k`` of the paper (``k`` the index in the instance's list),
-:func:`selector_matches`, which decides what a removal request covers, and
-:class:`PointSink`, the two-method interface clients talk to.
-
-Removal matches whole components, never a string prefix: removing ``table.t1`` removes
-``table.t1.0`` ... but not ``table.t10.0``; removing ``table`` removes every table point.
-The server matches on the ``type`` and ``instance`` fields of the record, so instance ids
-that contain dots are still removed exactly.
-
-It does not own where points come from (clients) or what is done with them (server).
+An :class:`AttentionPoint` is one point of one stimulus instance, stamped in a frame, with
+the paper's id ``type.instance.k``; a :class:`PointSink` is the two-method interface
+clients talk to. The rule of removal (:func:`selector_matches`): whole components, never
+a string prefix - removing ``table.t1`` takes ``table.t1.0`` but not ``table.t10.0`` - and
+on the record's ``type`` and ``instance`` fields, so instance ids with dots are exact.
 """
 
 from __future__ import annotations

@@ -4,10 +4,10 @@
 stimulus type), the :class:`attention.server.AttentionServer` with its policy and fault
 policy, the metrics and the one thread the loop runs in; it starts and stops them
 together, brings the head to rest at the end, and offers the live :class:`SystemStatus`
-and the summary (the ``neck simulate --json`` object plus fault counters). The user's code
-then only writes the graph, from any thread. The caller owns the head (connects and
-closes it) and the graph. A scene to play, and the reporters of its summary, come in as
-objects (:class:`attention.scene.Scene`): the runtime never imports the experiment harness.
+and the summary (the ``neck simulate --json`` object plus fault counters). The user's
+code then only writes the graph, from any thread. The caller owns the head and the graph.
+A scene to play and its summary's reporters come in as objects
+(:class:`attention.scene.Scene`): the runtime never imports the experiment harness.
 """
 
 from __future__ import annotations

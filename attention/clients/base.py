@@ -1,30 +1,17 @@
 """The attention client base class and the registry of clients by stimulus type.
 
-Owns :class:`AttentionClient`: a client for one stimulus type watches the graph (through
-subscriptions, never by polling) and keeps, for every instance of its type, the server's
-points in step with the graph. An instance is *active* while
+An :class:`AttentionClient` for one stimulus type watches the graph through subscriptions
+(never by polling) and keeps the sink's points in step with it. An instance is *active*
+while a ``want_see`` text edge goes from a node of type ``robot`` to it and its frame
+resolves to that robot's frame; then the client sends its points, stamped in the
+instance's own frame (so a transform update needs nothing: the server resolves points
+every cycle), and when it stops being active removes exactly that instance. A new
+stimulus type is a small subclass with ``type_name`` and ``points``, decorated with
+:func:`register_client`. Clients never talk to the head.
 
-* a text edge ``want_see`` goes from a node of type ``robot`` to it, and
-* its frame resolves to that robot node's frame (a transform chain exists).
-
-When an instance becomes active the client sends its points, stamped in the instance's
-own frame (the node id), ids ``type.instance.k``; when it stops being active the client
-asks the server to remove exactly that instance (type and instance match, so ``table.t1``
-never takes ``table.t10`` with it). Transform *updates* need nothing: the points live in
-the instance frame and the server resolves them every cycle, which is how a walking
-person's point follows the person.
-
-A new stimulus type is a small subclass with ``type_name`` and ``points`` (or an
-override of :meth:`AttentionClient.points_for`), decorated with :func:`register_client`.
-Clients never talk to the neck; they only know a :class:`attention.points.PointSink`.
-It does not own what happens to the points afterwards (the server).
-
-A client whose graph callback raises (a bug in a subclass, a point list that cannot be
-built) is disabled, alone: the error is logged on ``attention.clients`` with its type and
-the client's name, the client unsubscribes and takes its points out of the sink (nobody
-would keep them up to date any more), ``disabled``/``error`` say so and ``on_error(client,
-exc)`` is told. kg would log and count the exception and go on delivering; that would
-leave a half-updated client running.
+A client whose graph callback raises is disabled alone: logged on ``attention.clients``
+with its type and name, unsubscribed, its points taken out of the sink, ``on_error``
+told.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """The table client: ten points per table, where objects and seated people are.
 
-Owns the pattern of the paper's experiments (attention.md), in the table's frame, metres,
-in this order (ids ``table.<instance>.0`` ... ``.9``): six on the surface at z = 0.75 and
-four where seated people's heads are, z = 1.0.
+The pattern of the paper's experiments, in the table's frame, metres, in this order (ids
+``table.<instance>.0`` ... ``.9``): six on the surface at z = 0.75 and four where seated
+people's heads are, z = 1.0.
 """
 
 from __future__ import annotations

@@ -1,15 +1,12 @@
 """attention.planning: the planning core of the coverage policy, and the attention lower bound.
 
-Pure and fast: numpy arrays and callables in, plans and numbers out. No dependency on the
-attention server, the neck or the knowledge graph; the `coverage` policy wraps
-`CoveragePlanner`, and `lower_bound` is what `neck simulate --json` reports as
-`lower_bound_s`.
-
-Modules: `metric` (move-time metric and its proof), `fovea` (covers convention, BoxFovea,
-regions, limits), `setcover`, `fixations` (grouping points into fixations), `tour`
-(exact DP and local search), `repair` (incremental steps), `slide` (opt-in pose sliding),
-`cursor` (the fairness walk), `plan` (result records), `planner` (CoveragePlanner: state,
-update and repair, aiming), `bound` (the lower bound and its proof).
+Pure and fast: numpy arrays and callables in, plans and numbers out; nothing here knows
+the server, the head or the graph. :class:`CoveragePlanner` is what the ``coverage``
+policy wraps; :func:`lower_bound` is the theorem behind ``neck simulate --json``'s
+``lower_bound_s``. Modules: ``metric`` (the move-time metric and its proof), ``fovea``
+(the covers convention, regions, limits), ``setcover``, ``fixations``, ``tour``,
+``repair``, ``slide``, ``cursor`` (the fairness walk), ``extents``, ``aim``, ``plan`` (the
+result records), ``planner``, ``bound`` (the lower bound and its proof).
 """
 
 from .bound import LowerBound, lower_bound

@@ -1,17 +1,12 @@
 """The fairness cursor: where the cyclic walk over a tour is, and who was credited this cycle.
 
-Owns: the rule that picks the next fixation, with the paper's fairness (within a cycle no
-point is credited twice before every point was once), and how the walk resumes after the
-tour changes. It does not know poses or the metric; the planner passes the tour (a list
-of fixation keys in order) and each fixation's credited point ids.
-
-Rule: walk the tour cyclically from the successor of the last fixation returned; take the
-first fixation with a point not yet credited in this cycle; it credits those points. When
-no fixation has one, every current point was credited: a new cycle starts and the walk
-takes the successor. A point that appears mid-cycle is due in the current cycle (it joins
-the current round); one that disappears is forgotten. When the last fixation returned is
-spliced out of the tour, the walk continues from its predecessor, i.e. with its old
-successor.
+The rule (the paper's fairness: within a cycle no point is credited twice before every
+point was once): walk the tour cyclically from the successor of the last fixation
+returned and take the first fixation with a point not yet credited this cycle; when none
+has one, a new cycle starts. A point that appears mid-cycle is due in the current cycle;
+one that disappears is forgotten; when the last fixation returned is spliced out, the walk
+continues with its old successor. It knows no poses: the planner passes the tour (fixation
+keys) and each fixation's point ids.
 """
 
 from __future__ import annotations

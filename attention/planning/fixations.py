@@ -1,29 +1,14 @@
 """Fixations: group points into head poses whose fovea holds several of them at once.
 
-Owns: candidate generation, the choice of a minimum (or near-minimum) set of fixations that
-holds every reachable point, the assignment of each point to exactly ONE fixation (the one
-the tour credits it to, for fairness), and the report of unreachable points. It does not
-order the fixations (`tour.py`) or keep state across updates (`planner.py`).
-
-Candidates. Each point's region is contained in an axis-aligned pose box (`fovea.py`). A
-set of points can share one pose exactly when their boxes have a common point; for boxes
-that is the case as soon as they intersect pairwise (Helly's theorem for axis-parallel
-boxes), so the useful candidates are the maximal cliques of the box-overlap graph. Every
-maximal clique Q is found from a pair: the lower-left corner of Q's common box is
-(max lo_pan, max lo_tilt) over Q = (lo_pan_a, lo_tilt_b) for some a, b in Q, which is the
-lower-left corner of box_a & box_b, and the boxes containing that corner are exactly Q (by
-maximality). So: corners of all overlapping pairs -> the boxes holding each corner ->
-dedupe -> keep maximal sets. The pose of a candidate is the CENTRE of its common box (the
-most robust to model error), clamped into the joint limits, and every candidate is verified
-with the caller's exact `covers`; what `covers` says it holds is what the candidate is
-worth. Each point's own (clamped) pose is always a candidate too.
-
-Cover. The overlap graph splits into connected components that share no candidate, each
-solved on its own: exact branch and bound (`setcover.py`) within a node budget, else the
-best cover found (greedy + pruning at worst).
-
-Reachability. A point that no verified candidate holds (its box is empty inside the joint
-limits, or `covers` rejects every pose tried) is unreachable: reported, never assigned.
+:func:`plan_fixations` finds a minimum (or near-minimum) set of fixations holding every
+reachable point, assigns each point to exactly ONE of them (the one the tour credits it to,
+for fairness) and reports the unreachable ones. Candidates are the maximal cliques of the
+overlap graph of the points' pose boxes (axis-parallel boxes that intersect pairwise share
+a point), each found from the lower-left corner of a pair's intersection; a candidate's
+pose is the centre of its common box, clamped into the limits, and what the caller's exact
+``covers`` says it holds is what it is worth. Each connected component is covered on its
+own (``setcover``, exact within a node budget). A point no verified candidate holds is
+unreachable: reported, never assigned.
 """
 
 from __future__ import annotations

@@ -1,34 +1,18 @@
 """Fovea models and the regions of head poses that hold a point.
 
-Owns: the `covers` convention, the built-in `BoxFovea`, joint limits, the conservative pose
-boxes ("regions") used to generate fixation candidates and by the lower bound, and
-`probe_extents` for a caller whose fovea test is only a black box. It does not own the
-camera geometry: the exact test (offsets, projection) is the caller's `covers`.
+Conventions: a point is described by its *target pose*, the (pan, tilt) that puts it on
+the optical axis (``targets``, an (n, 2) array); ``covers(poses (m, 2), idx (n',)) -> (m,
+n') bool`` says whether the fovea at each pose holds each point. The *region* of a point
+is the set of poses that hold it; planning and the bound need only an axis-aligned box
+that CONTAINS it (centre the target, half-extents ``extents[i]``, clipped to the limits).
+The rule: candidates from boxes are always verified with ``covers``, and the bound is
+sound only if the boxes are never smaller than the true regions (``probe_extents`` keeps a
+margin for a black-box ``covers``).
 
-Conventions
------------
-* A point is described by its *target pose*: the (pan, tilt) that puts it on the optical
-  axis. `targets` is an (n, 2) array of them (radians, joint coordinates).
-* `covers(poses (m, 2), idx (n',)) -> (m, n') bool`: whether the fovea of the head at each
-  pose holds each point `idx` (indices into the caller's current target array).
-* The *region* of point i is the set of poses whose fovea holds i. Planning and the bound
-  only need an axis-aligned box that CONTAINS it: centre targets[i], half-extents
-  extents[i] = (half_pan_i, half_tilt_i), clipped to the joint limits. Candidates generated
-  from the boxes are always verified with `covers`; the bound is sound only if the boxes
-  are never smaller than the true regions (see `bound.py`).
-
-BoxFovea
---------
-`BoxFovea(half_pan, half_tilt)` holds point i at pose p when
-
-    |p_tilt - tilt_i| <= half_tilt   and   |p_pan - pan_i| <= half_pan / cos(tilt_i).
-
-Why the 1/cos: a point at elevation tilt_i that is off-axis by a pan angle dpan appears off
-the image centre by about dpan cos(tilt_i) horizontally (the lines of constant elevation
-shrink towards the pole), so a real camera holds a wider range of pans for a point seen
-high above or far below the horizon. Using the POINT's tilt (not the head's) makes every
-region an exact box, so the extents are exact and the boxes' intersection pattern is the
-true one. cos is floored so the pan half-width never exceeds pi.
+:class:`BoxFovea` holds point i at pose p when |p_tilt - tilt_i| <= half_tilt and
+|p_pan - pan_i| <= half_pan / cos(tilt_i): a point at elevation tilt_i off-axis by dpan
+appears about dpan cos(tilt_i) off the image centre, and using the point's own tilt makes
+every region an exact box (cos is floored so the pan half-width stays under pi).
 """
 
 from __future__ import annotations

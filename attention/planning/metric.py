@@ -1,11 +1,9 @@
 """The move-time metric of a pan/tilt head: how long a rest-to-rest move between two poses takes.
 
-Owns: `axis_time` (one joint's rest-to-rest profile time), `ProfileMetric` (both joints moving
-together) and `move_time_matrix` (the vectorised form for any metric). It does not know the
-servos, the bus or the head file: the caller passes velocities and accelerations in SI units
-(rad/s, rad/s^2), typically the head file's `max_velocity` / `max_acceleration` and the
-calibrated `timing_excess_s` (per joint: `pan_excess` / `tilt_excess`, as
-`attention.movetime.MoveTimeModel` has them; `ProfileMetric.from_model` copies such a model).
+`axis_time` is one joint's rest-to-rest profile time, `ProfileMetric` both joints moving
+together, `move_time_matrix` the vectorised form for any metric. Units are SI (rad/s,
+rad/s^2), typically the head file's `max_velocity` / `max_acceleration` and the calibrated
+`timing_excess_s` (`ProfileMetric.from_model` copies an `attention.movetime.MoveTimeModel`).
 
 Poses are joint coordinates (pan, tilt) in radians. Pan is NOT wrapped: a pan joint with
 limits cannot go "the other way round", so the distance between pans is |pan_a - pan_b|.

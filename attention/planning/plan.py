@@ -1,6 +1,5 @@
 """The planner's results: `Fixation`, `Plan` (what `CoveragePlanner.update` returns) and
-`Target` (what `CoveragePlanner.next_fixation` returns). Plain frozen records; the planner
-owns how they are computed.
+`Target` (what `CoveragePlanner.next_fixation` returns), as plain frozen records.
 """
 
 from __future__ import annotations

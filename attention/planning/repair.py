@@ -1,15 +1,12 @@
-"""Incremental repair of a fixation tour: the pure steps `planner.CoveragePlanner` composes.
+"""Incremental repair of a fixation tour: the pure steps :class:`planner.CoveragePlanner` composes.
 
-Owns: re-centring a fixation on its members, absorbing new points into existing fixations
-(as is, or by shifting a fixation inside the common box of its members and the newcomers),
-and dissolving a fixation whose points the others can take (a dwell saved: without this,
-covers drift away from minimum as points come and go). Splicing out of the tour is the
-cursor's (`cursor.Cursor.spliced`), so that the walk keeps its place. Each step touches only the fixations involved;
-nothing here rebuilds a cover or a tour from scratch (that is `fixations.py` / `tour.py`,
-and the planner only does it when asked).
-
-A fixation during repair is a `Fix`: its pose and the indices (into the current update's
-arrays) of the points it is credited with. The tour is a list of fixation keys.
+Re-centring a fixation on its members, absorbing new points into existing fixations (as
+is, or by shifting a fixation inside the common box of its members and the newcomers),
+and dissolving a fixation whose points the others can take - without that, covers drift
+away from minimum as points come and go. Each step touches only the fixations involved;
+splicing out of the tour is the cursor's, so the walk keeps its place. A fixation during
+repair is a :class:`Fix` (its pose and the indices of its points in the current update's
+arrays); a tour is a list of fixation keys.
 """
 
 from __future__ import annotations

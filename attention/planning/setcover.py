@@ -1,17 +1,11 @@
 """Minimum set cover over small universes, as Python-int bitmasks.
 
-Owns: `solve_set_cover` (greedy, redundancy pruning and "two sets for one" swaps, then a
-depth-first branch and bound seeded with that cover and stopped by a node budget, then the
-swaps again if it was stopped) and `packing_lower_bound`.
-It knows nothing about poses: `fixations.py` turns candidate poses into sets.
-
-Lower bound used for pruning ("packing"): elements chosen so that no candidate set contains
-two of them need one set each. Two elements are "co-coverable" when some set holds both;
-picking an element and discarding every element co-coverable with it, repeatedly, yields
-such a packing. The solver first relabels the elements so that the lowest bit, which the
-packing picks first, is the element with the fewest co-coverable ones: the packing then
-comes out larger (a stronger bound, more pruning, more proofs within the budget). With box regions this is an independent set of the compatibility graph, the
-same object the attention lower bound uses.
+:func:`solve_set_cover`: greedy, redundancy pruning and "two sets for one" swaps, then a
+depth-first branch and bound seeded with that cover and stopped by a node budget, then
+the swaps again if it was stopped. It prunes with :func:`packing_lower_bound`: elements no
+candidate set holds two of need one set each; picking the element with the fewest
+co-coverable ones first makes the packing larger and the bound stronger. It knows no
+poses: ``fixations`` turns candidate poses into sets.
 """
 
 from __future__ import annotations

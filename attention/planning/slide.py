@@ -1,19 +1,13 @@
 """Sliding fixation poses inside their freedom to shorten the tour (opt-in).
 
-Owns: `slide_poses`. A fixation may sit anywhere in the common box of its points' regions
-and still hold them all; centring it (the default everywhere else) keeps the largest margin
-against model error and motion, while moving it towards its neighbours in the tour shortens
-the legs. `slack` in [0, 1] is the fraction of the half-width of the common box the pose
-may use around the centre: 0 keeps centres, 1 allows the box edges. Every slid pose is
-verified with `covers` and the tour order is not changed here.
-
-Method: coordinate descent over the tour, a few passes. For fixation i with neighbours a
-and b the cost d(a, p) + d(p, b) is minimised over a small grid of candidate p: per axis
-the allowed interval's ends, its centre, and a's, b's and their midpoint's coordinates
-clamped into it. Each axis time is concave in distance, so the best position along an axis
-between a and b sits at an end of the feasible range or at a neighbour's coordinate;
-the grid contains all of them (the max over axes couples the two, hence a grid, not a
-per-axis choice). A move is taken only if it strictly improves, so passes converge.
+A fixation may sit anywhere in the common box of its points' regions and still hold them
+all: centring it keeps the largest margin against model error and motion, moving it
+towards its tour neighbours shortens the legs. :func:`slide_poses` moves each pose up to
+``slack`` (0..1) of the box's half-width from the centre, by coordinate descent over the
+tour: for a fixation between a and b it minimises d(a, p) + d(p, b) over a small grid per
+axis (the interval's ends and centre, a's, b's and their midpoint's coordinates clamped
+into it) - each axis time is concave in distance, so the best lies on that grid. A move
+is taken only if it strictly improves, and every slid pose is verified with ``covers``.
 """
 
 from __future__ import annotations

@@ -1,17 +1,12 @@
 """Cyclic tours over a move-time matrix: exact for small sizes, local search beyond.
 
-Owns: tour cost, exact Held-Karp dynamic programming (cycle and open path, also used by the
-lower bound), nearest neighbour, best-improvement 2-opt and Or-opt (segments of 1-3, both
-orientations), cheapest insertion, and orientation control. A tour is an int array of node
-indices into the (k, k) matrix D, read cyclically: node order[i] is followed by
-order[i + 1] and the last by the first. Nothing here knows poses or points.
-
-Direction. The head walks the tour always in the same direction. The cycle and its reverse
-cost the same for a symmetric metric, so the direction is free to keep: a 2-opt move
-reverses whichever of the two arcs is SHORTER (same cycle, most nodes keep their
-direction), Or-opt never reverses the rest of the tour, and `orient_like` flips a tour to
-agree with a reference one. 2-opt assumes D is symmetric (the profile metric is); for an
-asymmetric D only Or-opt is used.
+Tour cost, exact Held-Karp dynamic programming (cycle and open path, also used by the
+lower bound), nearest neighbour, best-improvement 2-opt and Or-opt (segments of 1-3),
+cheapest insertion and orientation control. A tour is an int array of node indices into
+the (k, k) matrix, read cyclically. The rule: the head walks a tour always in the same
+direction, so nothing here flips one needlessly - a 2-opt move reverses the SHORTER arc,
+Or-opt never reverses the rest, ``orient_like`` agrees with a reference. 2-opt assumes a
+symmetric matrix; for an asymmetric one only Or-opt is used.
 """
 
 from __future__ import annotations

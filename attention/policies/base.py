@@ -1,20 +1,14 @@
 """The policy interface of the attention server, and the registry of policies by name.
 
-Owns what a policy sees (:class:`PointView`, :class:`HeadState`, :class:`Context`), what
-it answers (:class:`Decision`), the :class:`Policy` base class and the name registry
-(:func:`register`, :func:`make_policy`, :func:`policy_names`). It does not own crediting,
-timing or the neck: the server applies a decision (credits, moves, waits, dwells) the
-same way whatever policy made it.
-
-A decision is one *fixation*: a head pose (or ``None``: stay where the head is), the
-points it is meant to attend (``targets``, credited after the dwell if the head arrived
-and they still exist), points credited at once without moving (``credit_now``: the
-paper's rule 3) and ``credit_fovea``: also credit every point seen in the fovea at any
-sample of the dwell (``"dwell"`` or ``True``) or of the move and the dwell (``"sweep"``, the
-scan's rule: the paper counts a point as dealt with when it is in the fovea). ``velocity``
-caps the move's peak speed (rad/s; ``None``: the joints' maximum). A planner that groups points into fixations and visits them in a cyclic tour
-returns one fixation per call with its points as ``targets`` and keeps its tour between
-calls, repairing it from :meth:`Policy.points_changed`.
+A policy sees the reachable points (:class:`PointView`), the measured head
+(:class:`HeadState`) and the models (:class:`Context`), and answers one fixation
+(:class:`Decision`): a pose (or ``None``: stay), the ``targets`` credited after the dwell
+if the head arrived and they still exist, ``credit_now`` credited at once without moving
+(the paper's rule 3), ``credit_fovea`` (also credit every point seen in the fovea during
+the dwell, ``"dwell"``/``True``, or during the move and the dwell, ``"sweep"``) and a
+``velocity`` cap. The server applies every decision the same way, whatever policy made
+it; a planning policy keeps its state between calls and repairs it from
+:meth:`Policy.points_changed`.
 """
 
 from __future__ import annotations

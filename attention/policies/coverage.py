@@ -1,65 +1,14 @@
 """The coverage policy: fixations by set cover, visited in a fixed cyclic tour.
 
-Owns :class:`CoveragePolicy` (registered as ``coverage``) and :func:`camera_covers`, the
-exact fovea test of the real camera in the planner's ``covers(poses, idx)`` form. It wraps
-:class:`attention.planning.CoveragePlanner`, which owns the set cover, the tour, its
-incremental repair, the fairness cursor and aiming at moving points; this module only
-feeds it what the server knows and turns its answer into a :class:`Decision`. It does not
-own crediting (the server credits after the dwell), the lower bound
-(:mod:`attention.bounds`) or the head model.
-
-Each :meth:`CoveragePolicy.select`:
-
-1. hands the planner the current reachable points (ids, target poses) with the camera's
-   exact fovea test over their robot-frame positions: the planner's ``BoxFovea`` (the
-   camera's half-angles) only generates candidate poses, ``camera_covers`` decides what a
-   pose holds. The planner diffs against the previous call, so adds, removals and moves
-   are repaired incrementally (cheapest insertion, removal, a few Or-opt/2-opt moves from
-   the current tour), never rebuilt;
-2. passes the target poses' rates (the server's finite differences between views) as the
-   points' velocities, so a fixation on moving points is aimed at where they will be
-   half-way through the dwell after the head arrives; a rate faster than half the slower
-   joint's speed is a jump of the frame (a ``set_transform`` without velocity), not motion
-   the head could follow, and is ignored;
-3. asks for the next fixation of the cyclic walk (always in the same direction, the
-   paper's fairness within a cycle: a fixation whose points were all credited this cycle
-   is skipped) and returns it with ``credit_fovea="dwell"``: the server then credits every
-   point seen in the fovea during the dwell (the metrics' rule), and those credits come
-   back through :meth:`attended` so the walk skips what is already done.
-
-Points that join mid-cycle. The planner's cursor puts a new point in the current cycle
-(the paper's rule: it joins the current round). With a fixed walk direction that can force
-the walk to skip fixations already done this cycle to reach the newcomers' fixations, and
-those fixations' points then wait almost two tours. The other fair choice is to let the
-newcomers join at the next cycle (within every cycle each point is still attended once
-before any is attended again); then it is the newcomers' fixations that may be passed by
-once. With ``join="best"`` (the default) the policy simulates the walk of both choices
-over the next tours (the plan's poses, the metric, the dwell, the dwell's fovea credits)
-and takes the one whose longest wait - from each point's last credit, or its arrival, to
-its next visit - is shorter, the paper's rule on a tie; ``"current"`` and ``"next"`` force
-one.
-
-Aiming inside the fovea. The planner sees a fovea shrunk by ``margin`` radians on each
-side (default 0.002 rad: a little over one step of the servos' 4096-step encoder, so that a
-head stopping one step off the commanded pose still holds every planned point); the server
-and the metrics use the true fovea. A larger margin costs fixations: at 0.003 rad the one-
-and two-table scenes need one fixation more (a second of dwell per cycle), because two of
-their points share a pose only within 3 mrad of the fovea's edge.
-
-Sliding. A fixation's pose is the centre of its points' common box (the most robust); at
-aim time, for static points, it slides up to ``slack`` of the box's half-width towards the
-measured head pose and the next fixation of the tour (the planner's ``slide_poses`` on that
-one fixation, verified by the camera's test), which shortens both legs. Doing it at aim
-time rather than in the planner keeps a repair cheap: the planner would slide every
-fixation on every repair (several ms for 60 points), here one fixation per selection is
-slid, from where the head really is. At 0.7 (the default) the tables' max unattended time
-drops by 0.2-0.5 s; at 1.0 the best candidates sit on box corners the camera's test
-rejects and nothing moves.
-
-Unreachable points: the server hides points it cannot aim at (outside the joint limits,
-unresolved frames) and reports them; a point the planner finds no pose for (none within
-the limits holds it) is left out of the tour and listed in :attr:`unreachable`. Neither is
-ever a target, so neither is credited unless it really is seen during a dwell.
+:class:`CoveragePolicy` (registered as ``coverage``) feeds
+:class:`attention.planning.CoveragePlanner` what the server knows - the reachable points'
+poses, their rates, and :func:`camera_covers`, the camera's exact fovea test in the
+planner's ``covers(poses, idx)`` form - and turns the planner's next fixation into a
+:class:`Decision` with ``credit_fovea="dwell"``. The rules: a candidate pose holds what the
+camera's test says, never the planner's box model; the walk keeps the paper's fairness
+within a cycle; a point no pose within the limits holds is left out of the tour and listed
+in :attr:`unreachable`, never a target. docs/design.md ("Policies") has the reasons for its
+options (``join``, ``margin``, ``slack``, the rate cut-off).
 """
 
 from __future__ import annotations

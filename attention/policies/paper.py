@@ -1,16 +1,10 @@
 """The paper's policy: epoch first, then least head movement, fovea counts as attended.
 
-Owns :class:`PaperPolicy`, the three rules of section 4 (Algorithm 1): (1) a point is not
-attended again until every other point was (the epoch orders first); (2) the next point is
-the one needing the least head movement from the *measured* head position; (3) a point
-already in the fovea counts as attended (credited at once, the walk goes on). New points
-join the current round: the server gives them the current minimum epoch.
-
-"Least head movement" is measured by default as the move time of the real profile
-(:class:`attention.movetime.MoveTimeModel`: both joints start together, the slower one
-decides), which is what the head actually spends; ``metric="angle"`` uses the angular
-distance |d pan| + |d tilt| instead (the paper's energy proxy). Ties go to arrival order.
-It does not own crediting after the dwell or timing: the server does that.
+:class:`PaperPolicy` applies the three rules of section 4 (Algorithm 1): (1) a point is not
+attended again until every other point was; (2) the next point is the one needing the
+least head movement from the *measured* head position - by default the real profile's
+move time, ``metric="angle"`` for |d pan| + |d tilt|; (3) a point already in the fovea
+counts as attended. Ties go to arrival order.
 """
 
 from __future__ import annotations

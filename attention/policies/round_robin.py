@@ -1,9 +1,7 @@
 """Round robin: the paper's baseline that visits points in epoch order, then arrival order.
 
-Owns :class:`RoundRobinPolicy`: the paper's operator <' (epoch, then the order in which
-points are stored on the server, i.e. arrival), with the same rule-3 walk as the paper's
-policy (a point already in the fovea is handled without moving) and the same dwell.
-It ignores head movement entirely; that is the point of the baseline.
+:class:`RoundRobinPolicy` is the paper's operator <' with the same rule-3 walk and dwell as
+the paper's policy; it ignores head movement entirely, which is the point of the baseline.
 """
 
 from __future__ import annotations

@@ -1,16 +1,11 @@
 """Scan: the paper's fixed-pattern baseline, restricted to the box that holds the points.
 
-Owns :class:`ScanPolicy`, a boustrophedon sweep of the pan/tilt bounding box of the
-current points: columns stepped by half the horizontal field of view from the box's
-minimum pan to its maximum, and at each column the tilt toggles between the box's minimum
-and maximum (so consecutive columns share a tilt end, and the path snakes). At the last
-column the sweep turns back. Each stop is a fixation with the server's dwell (or
-``dwell``; 0 makes a continuous sweep), moving at the joints' speed (or ``velocity``, for
-a slow scan). Every point that passes through the fovea on the way or during the dwell is
-credited: the paper deals with a point when it is in the fovea.
-
-The box is recomputed every cycle; when it changes the sweep keeps its column index and
-direction, clamped to the new columns. It ignores epochs and never targets a point.
+:class:`ScanPolicy` sweeps the pan/tilt bounding box of the current points boustrophedon-
+wise: columns half the horizontal field of view apart, the tilt toggling between the box's
+ends at each column, turning back at the last. Each stop dwells (``dwell``; 0 makes a
+continuous sweep) and every point seen on the way or during the dwell is credited. It
+ignores epochs and never targets a point; when the box changes the sweep keeps its column
+index and direction.
 """
 
 from __future__ import annotations

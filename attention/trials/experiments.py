@@ -1,24 +1,14 @@
 """The paper's experiments on the emulated head: the grid of runs behind ``neck demo``.
 
-Owns :func:`run_grid` (every scene x policy trial, in worker processes if asked),
-:func:`run_one` (one trial with the series the figures need), :func:`fovea_curve` (the
-cumulative fraction of time with a point in the fovea, from a metrics timeline) and
-:func:`table_rows` (the numbers of the paper's Table 1 per scene and policy). Each trial is
-:func:`attention.simulate.simulate` - the whole stack on ``fake://`` in simulated time - with
-the lower bound of :mod:`attention.bounds` as a reporter. It does not own plotting
-(:mod:`attention.figures`), printing or files (``neck_cli.demo_cmds``).
-
-Results are plain data (JSON-ready): ``{"schema", "duration_s", "dwell_s", "seed",
-"scenes": {scene: {"points", "lower_bound_s", "lower_bound", "picture", "policies":
-{policy: run}}}}`` where a run has its ``summary`` (the ``neck simulate --json`` object,
-without the per-point maps), ``series`` (``t``, ``fovea_fraction`` on a regular grid, and
-the head's ``pan``/``tilt`` on it), ``epochs`` (start, end, time, rotation) and, for the
-coverage policy, its final ``plan`` (fixations in tour order, cycle time).
-
-Workers. Trials are independent and CPU-bound, so ``jobs > 1`` runs them in a process pool
-(forked when the caller runs a single thread, else spawned: a fork of a process that holds
-threads may copy a held lock); the pool is shut down, and its processes joined, before
-:func:`run_grid` returns or raises (Ctrl-C included: pending trials are cancelled).
+:func:`run_grid` runs every scene x policy trial (:func:`run_one`: one
+:func:`attention.trials.simulate.simulate` with the scene's lower bound and the series the
+figures need), :func:`table_rows` gives the numbers of the paper's Table 1. Results are
+plain JSON-ready data: ``{"schema", "duration_s", "dwell_s", "seed", "scenes": {scene:
+{"points", "lower_bound_s", "lower_bound", "picture", "policies": {policy: run}}}}``, a run
+holding its ``summary`` (without the per-point maps), ``series``, ``epochs`` and, for
+``coverage``, its final ``plan``. With ``jobs > 1`` trials run in a process pool (forked
+when the caller holds a single thread, else spawned: a fork copies held locks), and the
+pool is shut down and joined before :func:`run_grid` returns or raises, Ctrl-C included.
 """
 
 from __future__ import annotations

@@ -1,21 +1,13 @@
 """Figures of the experiments: the paper's Figures 6-8, Table 1 as bars, and scene pictures.
 
-Owns turning the plain results of :func:`attention.experiments.run_grid` into PNG files
-with matplotlib (imported lazily, Agg backend, so nothing needs a display and importing
-this module is cheap). :func:`write_figures` writes them all into a directory and returns
-their paths. It does not run trials or print.
-
-* ``fig6_fovea_fraction.png`` - per scene, the cumulative share of time with at least one
-  point in the fovea, per policy, with a mark at the end of each epoch (the paper's Fig. 6);
-* ``fig7_epoch_time.png`` - the time each epoch took, at the time it ended (Fig. 7);
-* ``fig8_epoch_rotation.png`` - the neck rotation |d pan| + |d tilt| of each epoch (Fig. 8);
-* ``table1_unattended.png`` - max unattended time (seen; observed as hatched bars) per
-  scene and policy against the scene's lower bound (Table 1 at a glance);
-* ``scene_<name>.png`` - for the static scenes (no events; exp1's two-table phase is
-  ``exp2_two_tables``): the scene from above (robot, tables,
-  points, the coverage fixations' gaze directions), and from the head's side in pan/tilt
-  (where the camera must aim for each point), once with the coverage policy's fixations,
-  fovea boxes and numbered tour, once with the paper policy's head path.
+:func:`write_figures` turns the plain results of
+:func:`attention.trials.experiments.run_grid` into PNG files in a directory and returns
+their paths: ``fig6_fovea_fraction.png`` (cumulative share of time with a point in the
+fovea, per scene and policy), ``fig7_epoch_time.png``, ``fig8_epoch_rotation.png``,
+``table1_unattended.png`` (max unattended, seen and observed, against the scene's lower
+bound) and ``scene_<name>.png`` for the static scenes (from above and in pan/tilt, with
+the coverage tour and the paper policy's head path). matplotlib is imported lazily with
+the Agg backend, so nothing needs a display and importing this module is cheap.
 """
 
 from __future__ import annotations
