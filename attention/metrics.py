@@ -214,8 +214,7 @@ class Metrics:
     @staticmethod
     def _transitions(track: _Track, ids: Sequence[str], prev: np.ndarray, now: np.ndarray,
                      t: float) -> None:
-        changed = np.flatnonzero(prev != now)
-        for i in changed:
+        for i in np.flatnonzero(prev != now).tolist():
             pid = ids[i]
             if now[i]:
                 track.close(pid, t)

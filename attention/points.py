@@ -12,10 +12,12 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import Protocol, cast, runtime_checkable
 
 __all__ = ["AttentionPoint", "PointSink", "point_id", "selector_matches", "parse_selector",
            "make_points"]
+
+XYZ = tuple[float, float, float]
 
 
 def point_id(type: str, instance: str, k: int) -> str:
@@ -53,7 +55,9 @@ class AttentionPoint:
 def make_points(type: str, instance: str, frame: str, xyzs: Iterable[Sequence[float]],
                 stamp: float = 0.0) -> list[AttentionPoint]:
     """The points of one instance, ids ``type.instance.0`` ... in list order."""
-    return [AttentionPoint(type, instance, k, frame, tuple(p), stamp) for k, p in enumerate(xyzs)]
+    # The record checks the length: a wrong one is a ValueError naming it, not a cut.
+    return [AttentionPoint(type, instance, k, frame, cast(XYZ, tuple(p)), stamp)
+            for k, p in enumerate(xyzs)]
 
 
 def selector_matches(point: AttentionPoint, type: str, instance: str | None = None) -> bool:

@@ -128,6 +128,7 @@ def cycle_cost(n_tables: int, repeat: int) -> dict:
         points = [server.store.get(pid) for pid in server.store.ids]
         epochs = server.store.epoch.tolist()
         s = server.state
+        assert s is not None                 # start() read the head
         head = server.head
         reps = max(1, repeat // 10)
         t0 = time.perf_counter()
@@ -137,8 +138,10 @@ def cycle_cost(n_tables: int, repeat: int) -> dict:
         # Same answer as ours?
         decision, view, _ = server.decide()
         nb = naive_cycle(graph, points, head, cfg, s.pan.position, s.tilt.position, epochs)
-        same = nb is not None and decision.moves and \
-            math.isclose(nb[0], decision.pan, abs_tol=1e-9) and math.isclose(nb[1], decision.tilt, abs_tol=1e-9)
+        same = (nb is not None and decision is not None and decision.pan is not None
+                and decision.tilt is not None
+                and math.isclose(nb[0], decision.pan, abs_tol=1e-9)
+                and math.isclose(nb[1], decision.tilt, abs_tol=1e-9))
         client.close(remove_points=False)
         server.close()
     finally:

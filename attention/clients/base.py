@@ -19,9 +19,9 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
-from ..points import AttentionPoint, PointSink, make_points
+from ..points import XYZ, AttentionPoint, PointSink, make_points
 from ..registry import Registry
 
 __all__ = ["AttentionClient", "CLIENTS", "register_client", "make_clients", "WANT_SEE", "ROBOT_TYPE"]
@@ -30,6 +30,11 @@ WANT_SEE = "want_see"
 ROBOT_TYPE = "robot"
 
 logger = logging.getLogger("attention.clients")
+
+
+def _xyzs(points: Sequence[Sequence[float]]) -> list[XYZ]:
+    # The point records check the length when they are made.
+    return [cast(XYZ, tuple(map(float, p))) for p in points]
 
 
 class AttentionClient:
@@ -47,11 +52,10 @@ class AttentionClient:
         self.graph = graph
         self.sink = sink
         self.clock = clock
-        self._points = [tuple(map(float, p)) for p in (points if points is not None else self.points)]
+        self._points = _xyzs(points if points is not None else self.points)
         if not self._points:
             raise ValueError(f"the {self.type_name} client needs at least one point")
-        self._instance_points = {k: [tuple(map(float, p)) for p in v]
-                                 for k, v in (instance_points or {}).items()}
+        self._instance_points = {k: _xyzs(v) for k, v in (instance_points or {}).items()}
         self._lock = threading.RLock()
         self._wanted: set[str] = set()     # instances with a want_see edge seen
         self.active: set[str] = set()      # instances whose points the sink holds

@@ -82,7 +82,7 @@ import numpy as np
 
 from .fixations import _masks, clique_candidates, components
 from .fovea import as_limits, boxes_overlap, pose_boxes
-from .setcover import solve_set_cover
+from .setcover import SearchState, solve_set_cover
 from .tour import held_karp, held_karp_path
 
 __all__ = ["LowerBound", "NOTE", "lower_bound", "one_tree_bound", "mst_cost", "region_times",
@@ -189,18 +189,18 @@ def max_independent_set(compat: np.ndarray, node_budget: int = 20000) -> tuple[l
     adj = [int(sum(1 << j for j in np.flatnonzero(compat[i]) if j != i)) for i in range(n)]
     order = np.argsort(compat.sum(axis=1), kind="stable")
     best = _greedy_independent(compat, order)
-    state = {"best": list(best), "nodes": 0, "aborted": False}
+    state = SearchState(list(best))
 
     def search(cand: int, cur: list[int]) -> None:
-        state["nodes"] += 1
-        if state["nodes"] > node_budget:
-            state["aborted"] = True
-        if state["aborted"]:
+        state.nodes += 1
+        if state.nodes > node_budget:
+            state.aborted = True
+        if state.aborted:
             return
-        if len(cur) + cand.bit_count() <= len(state["best"]):
+        if len(cur) + cand.bit_count() <= len(state.best):
             return
         if not cand:
-            state["best"] = list(cur)
+            state.best = list(cur)
             return
         v = (cand & -cand).bit_length() - 1
         cur.append(v)
@@ -210,7 +210,7 @@ def max_independent_set(compat: np.ndarray, node_budget: int = 20000) -> tuple[l
             search(cand & ~(1 << v), cur)
 
     search((1 << n) - 1, [])
-    return sorted(state["best"]), not state["aborted"]
+    return sorted(state.best), not state.aborted
 
 
 def _greedy_independent(compat: np.ndarray, order) -> list[int]:

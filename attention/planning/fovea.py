@@ -19,14 +19,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 __all__ = ["Covers", "BoxFovea", "JointLimits", "as_limits", "clamp_to_limits", "pose_boxes",
            "boxes_overlap", "probe_extents", "box_covers"]
 
-Covers = Callable[[np.ndarray, np.ndarray], np.ndarray]
+# covers(poses (m, 2), idx) -> (m, len(idx)) bool; idx: point indices, an array or a list.
+Covers = Callable[[np.ndarray, Any], np.ndarray]
 
 # Inclusive comparisons get a little slack so that a pose computed as the corner or centre of
 # an intersection of boxes is not lost to rounding.

@@ -22,7 +22,7 @@ from .aim import lead_aim
 from .cursor import Cursor
 from .extents import ExtentCache
 from .fixations import plan_fixations
-from .fovea import as_limits, pose_boxes
+from .fovea import Covers, as_limits, pose_boxes
 from .metric import move_time_matrix
 from .plan import Fixation, Plan, Target
 from .repair import (
@@ -75,7 +75,7 @@ class CoveragePlanner:
         self._targets = np.zeros((0, 2))
         self._vel: np.ndarray | None = None
         self._extents = np.zeros((0, 2))
-        self._covers = None
+        self._covers: Covers | None = None        # this update's, set by update()
         self._fixes: dict[int, Fix] = {}
         self._tour: list[int] = []
         self._unreachable: set = set()
@@ -143,11 +143,17 @@ class CoveragePlanner:
             if removed or added or moved:
                 self._repair(set(removed), added, set(moved))
                 self._plan = self._make_plan(rebuilt=False)
+        assert self._plan is not None
         return self._plan
 
     @property
     def plan(self) -> Plan | None:
         return self._plan
+
+    @property
+    def _cov(self) -> Covers:
+        assert self._covers is not None, "update() sets the covers before anything plans"
+        return self._covers
 
     # ------------------------------------------------------------------ build / repair
     def _new_key(self) -> int:
@@ -156,7 +162,7 @@ class CoveragePlanner:
 
     def _rebuild(self) -> None:
         old_tour, old_fixes, old_last = self._tour, self._fixes, self._cursor.last
-        fs = plan_fixations(self._targets, self._covers, self._extents, self.limits,
+        fs = plan_fixations(self._targets, self._cov, self._extents, self.limits,
                             node_budget=self.node_budget)
         self._unreachable = {self._ids[i] for i in fs.unreachable}
         fixes = {}
@@ -199,7 +205,7 @@ class CoveragePlanner:
 
     def _repair(self, removed: set, added: list[str], moved: set) -> None:
         idx = self._index
-        covers, lo, hi, limits = self._covers, self._lo, self._hi, self.limits
+        covers, lo, hi, limits = self._cov, self._lo, self._hi, self.limits
         self._cursor.forget(removed)
         place: list[int] = [idx[p] for p in added]
         for pid in list(self._unreachable):
@@ -223,7 +229,7 @@ class CoveragePlanner:
             fix.members = [idx[p] for p in kept]
             if touched and fix.members:
                 touched_keys.add(key)
-                held = np.asarray(covers(fix.pose[None], fix.members), dtype=bool)[0]
+                held = np.asarray(covers(fix.pose[None], fix.members), dtype=np.bool_)[0]
                 place.extend(m for m, h in zip(fix.members, held) if not h)
                 fix.members = [m for m, h in zip(fix.members, held) if h]
                 changed_shape |= recentre(fix, lo, hi, covers, limits)
@@ -248,7 +254,7 @@ class CoveragePlanner:
     def _slide(self, passes: int) -> None:
         clo, chi, _, _ = fixation_boxes(self._tour, self._fixes, self._lo, self._hi)
         P = slide_poses(self._tour_poses(), clo, chi,
-                        [self._fixes[k].members for k in self._tour], self._covers, self._mm,
+                        [self._fixes[k].members for k in self._tour], self._cov, self._mm,
                         self.slack, passes=passes)
         for key, pose in zip(self._tour, P):
             self._fixes[key].pose = pose
@@ -262,7 +268,7 @@ class CoveragePlanner:
         gone = False
         for key in near:
             if key in self._fixes and try_dissolve(key, self._tour, self._fixes, self._lo,
-                                                   self._hi, self._covers, self.limits,
+                                                   self._hi, self._cov, self.limits,
                                                    self._mm, self.dwell):
                 self._cursor.spliced(self._tour, key)
                 del self._fixes[key]
@@ -272,15 +278,15 @@ class CoveragePlanner:
     def _place(self, place: list[int]) -> set:
         """Give every index in `place` a fixation, or mark it unreachable; returns the keys
         of the fixations that changed."""
-        changed = set()
+        changed: set[int] = set()
         if not place:
             return changed
         place = sorted(set(place))
-        covers, lo, hi, limits = self._covers, self._lo, self._hi, self.limits
+        covers, lo, hi, limits = self._cov, self._lo, self._hi, self.limits
         rest = list(place)
         if self._tour:
             P = self._tour_poses()
-            held = np.asarray(covers(P, place), dtype=bool).reshape(len(P), len(place))
+            held = np.asarray(covers(P, place), dtype=np.bool_).reshape(len(P), len(place))
             scale = np.maximum(self._extents[place], 1e-12)
             off = np.max(np.abs(P[:, None, :] - self._targets[place][None]) / scale[None], axis=2)
             off = np.where(held, off, np.inf)
@@ -296,8 +302,8 @@ class CoveragePlanner:
         fs = plan_fixations(self._targets, covers, self._extents, limits, idx=rest,
                             node_budget=self.node_budget)
         self._unreachable |= {self._ids[i] for i in fs.unreachable}
-        for pose, mem in zip(fs.poses, fs.members):
-            mem = [int(i) for i in mem]
+        for pose, group in zip(fs.poses, fs.members):
+            mem = [int(i) for i in group]
             hit = best_absorb(mem, self._tour, self._fixes, lo, hi, covers, limits, self._mm)
             if hit is not None and hit[2] <= self.dwell + insertion_cost(self._mm, self._tour_poses(), pose):
                 fix = self._fixes[hit[0]]
@@ -326,8 +332,8 @@ class CoveragePlanner:
             fix.ids = [ids[i] for i in fix.members]
         P = self._tour_poses()
         reach = [i for i, pid in enumerate(ids) if pid not in self._unreachable]
-        held = (np.asarray(self._covers(P, reach), dtype=bool).reshape(len(P), len(reach))
-                if len(P) and reach else np.zeros((len(P), 0), dtype=bool))
+        held = (np.asarray(self._cov(P, reach), dtype=np.bool_).reshape(len(P), len(reach))
+                if len(P) and reach else np.zeros((len(P), 0), dtype=np.bool_))
         rows, cols = np.nonzero(held)
         holds: list[list[str]] = [[] for _ in range(len(P))]
         for r, c in zip(rows.tolist(), cols.tolist()):
@@ -354,6 +360,7 @@ class CoveragePlanner:
             start = int(np.argmin(d))
         pick, credit = self._cursor.next(self._tour, lambda k: self._fixes[k].ids, start)
         aim, eta = self._aim(self._fixes[pick], current_pose)
+        assert self._plan is not None           # a tour comes from a plan
         fx = next(f for f in self._plan.fixations if f.key == pick)
         return Target(fx, (float(aim[0]), float(aim[1])), eta, credit, self._cursor.cycle)
 

@@ -34,8 +34,8 @@ class Fix:
 
 def common_box(lo: np.ndarray, hi: np.ndarray, idx: Sequence[int]
                ) -> tuple[np.ndarray, np.ndarray]:
-    idx = np.asarray(idx, dtype=int)
-    return lo[idx].max(axis=0), hi[idx].min(axis=0)
+    rows = np.asarray(idx, dtype=int)
+    return lo[rows].max(axis=0), hi[rows].min(axis=0)
 
 
 def recentre(fix: Fix, lo, hi, covers: Covers, limits) -> bool:
@@ -108,7 +108,7 @@ def best_absorb(group: Sequence[int], tour: list[int], fixes: dict[int, Fix],
     centres = clamp_to_limits(0.5 * (nlo[feasible] + nhi[feasible]), limits)
     union = sorted(set(group).union(*(fixes[tour[f]].members for f in feasible)))
     col = {m: j for j, m in enumerate(union)}
-    held = np.asarray(covers(centres, union), dtype=bool).reshape(len(centres), len(union))
+    held = np.asarray(covers(centres, union), dtype=np.bool_).reshape(len(centres), len(union))
     gcols = [col[m] for m in group]
     ok = np.array([held[r, gcols].all() and held[r, [col[m] for m in fixes[tour[f]].members]].all()
                    for r, f in enumerate(feasible)])
@@ -157,12 +157,12 @@ def try_dissolve(key: int, tour: list[int], fixes: dict[int, Fix], lo, hi, cover
     members = list(fix.members)
     # Cheap necessary condition first: each point must fit some other fixation's common box.
     clo, chi, _, _ = fixation_boxes(others, fixes, lo, hi)
-    m = np.asarray(members, dtype=int)
-    fits = np.all((np.maximum(clo[:, None, :], lo[m][None]) <=
-                   np.minimum(chi[:, None, :], hi[m][None]) + 1e-9), axis=2)
+    rows = np.asarray(members, dtype=int)
+    fits = np.all((np.maximum(clo[:, None, :], lo[rows][None]) <=
+                   np.minimum(chi[:, None, :], hi[rows][None]) + 1e-9), axis=2)
     if not fits.any(axis=0).all():
         return False
-    held = np.asarray(covers(P, members), dtype=bool).reshape(len(P), len(members))
+    held = np.asarray(covers(P, members), dtype=np.bool_).reshape(len(P), len(members))
     backup = {k: (fixes[k].pose.copy(), list(fixes[k].members)) for k in others}
     rest = []
     for j, m in enumerate(members):

@@ -11,6 +11,7 @@ poses: ``fixations`` turns candidate poses into sets.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import NamedTuple
 
 __all__ = ["solve_set_cover", "packing_lower_bound", "greedy_cover", "swap_two_for_one",
@@ -116,6 +117,15 @@ def swap_two_for_one(sets: Sequence[int], chosen: Sequence[int], target: int) ->
     return chosen
 
 
+@dataclass
+class SearchState:
+    """A branch and bound's running state: the best solution so far, nodes used, stopped."""
+
+    best: list[int]
+    nodes: int = 0
+    aborted: bool = False
+
+
 def solve_set_cover(sets: Sequence[int], universe: int, *, node_budget: int = 20000
                     ) -> CoverResult:
     """Minimum cover of {0..universe-1} by `sets`.
@@ -141,31 +151,32 @@ def solve_set_cover(sets: Sequence[int], universe: int, *, node_budget: int = 20
         for e in _bits(sets[i]):
             holders[e].append(i)
     max_size = max(s.bit_count() for s in sets)
-    state = {"nodes": 0, "best": list(best), "aborted": False}
+    state = SearchState(list(best))
 
     def search(uncovered: int, chosen: list[int]) -> None:
-        if state["aborted"]:
+        if state.aborted:
             return
-        state["nodes"] += 1
-        if state["nodes"] > node_budget:
-            state["aborted"] = True
+        state.nodes += 1
+        if state.nodes > node_budget:
+            state.aborted = True
             return
         if not uncovered:
-            if len(chosen) < len(state["best"]):
-                state["best"] = list(chosen)
+            if len(chosen) < len(state.best):
+                state.best = list(chosen)
             return
         need = max(packing_lower_bound(uncovered, co),
                    -(-uncovered.bit_count() // max_size))
-        if len(chosen) + need >= len(state["best"]):
+        if len(chosen) + need >= len(state.best):
             return
         # Branch on the uncovered element with the fewest holders: every cover contains one.
-        options = None
+        options: list[int] | None = None
         for e in _bits(uncovered):
             h = holders[e]
             if options is None or len(h) < len(options):
                 options = h
                 if len(h) == 1:
                     break
+        assert options is not None      # uncovered is not empty
         ranked = sorted(options, key=lambda i: -(sets[i] & uncovered).bit_count())
         seen_gain = set()
         for i in ranked:
@@ -178,7 +189,7 @@ def solve_set_cover(sets: Sequence[int], universe: int, *, node_budget: int = 20
             chosen.pop()
 
     search(target, [])
-    best = state["best"]
-    if state["aborted"]:
+    best = state.best
+    if state.aborted:
         return CoverResult(swap_two_for_one(sets, best, target), False, root_lb)
     return CoverResult(best, True, len(best))

@@ -224,6 +224,7 @@ def solve_tour(D: np.ndarray, *, exact_limit: int = 9, starts: int = 4) -> np.nd
         c = cycle_cost(D, t)
         if c < best_cost - _EPS:
             best, best_cost = t, c
+    assert best is not None          # one start at least, and a finite cost
     return best
 
 

@@ -159,6 +159,8 @@ class CoveragePolicy(Policy):
         return self.planner
 
     def _velocities(self, view: PointView, ctx: Context) -> np.ndarray | None:
+        if view.pan_rate is None or view.tilt_rate is None:
+            return None
         rates = np.column_stack([view.pan_rate, view.tilt_rate])
         if not np.any(rates):
             return None
@@ -234,6 +236,7 @@ class CoveragePolicy(Policy):
         pose and the next fixation of the tour (``planning.slide``), still holding every
         one of its points by the camera's test."""
         plan = planner.plan
+        assert plan is not None             # the target came from it
         order = plan.order
         nxt = np.asarray(plan.fixations[(order.index(target.fixation.key) + 1) % len(order)].pose)
         row = {pid: i for i, pid in enumerate(view.ids)}

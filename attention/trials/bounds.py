@@ -126,7 +126,7 @@ def phase_bound(config: Any, xyz: np.ndarray, dwell: float) -> dict[str, Any]:
     rows = np.flatnonzero(aim.reachable) if aim is not None else np.zeros(0, dtype=int)
     out: dict[str, Any] = {"bound_s": 0.0, "argument": "cycle", "witness": [], "cover_lb": 0,
                            "reachable": int(len(rows)), "exact": True}
-    if len(rows):
+    if aim is not None and len(rows):
         targets = np.column_stack([aim.pan[rows], aim.tilt[rows]])
         covers = camera_covers(head, xyz[rows])
         extents = probe_extents(covers, targets)

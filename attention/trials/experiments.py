@@ -110,7 +110,8 @@ def scene_picture(scene: str) -> dict[str, Any]:
     ids = list(big.ids) if big else []
     xyz = big.xyz if big else np.zeros((0, 3))
     aim = head.aim(xyz) if len(xyz) else None
-    frames = sorted({e.target: e.xyz for e in scenario.edges if e.is_transform}.items())
+    frames = sorted({e.target: e.xyz for e in scenario.edges
+                     if e.is_transform and e.xyz is not None}.items())
     return {
         "static": not scenario.events, "ids": ids, "xyz": np.round(xyz, 6).tolist(),
         "pan": [] if aim is None else np.round(aim.pan, 6).tolist(),

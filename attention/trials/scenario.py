@@ -42,7 +42,9 @@ class EdgeSpec:
     @property
     def rotation(self) -> dict[str, tuple[float, ...]]:
         """The rotation as ``set_transform`` keywords: ``{"quat": ...}`` or ``{"rpy": ...}``."""
-        return {"quat": self.quat} if self.quat is not None else {"rpy": self.rpy}
+        if self.quat is not None:
+            return {"quat": self.quat}
+        return {"rpy": self.rpy if self.rpy is not None else (0.0, 0.0, 0.0)}
 
 
 @dataclass(frozen=True)
@@ -58,6 +60,13 @@ class EventSpec:
     @property
     def key(self) -> str:
         return f"events[{self.index}]"
+
+    @property
+    def edge_spec(self) -> EdgeSpec:
+        """The edge of an edge or transform event (every one has it)."""
+        if self.edge is None:
+            raise ValueError(f"{self.key}: a {self.action} event has no edge")
+        return self.edge
 
 
 @dataclass
@@ -122,12 +131,12 @@ def apply_event(graph: Any, ev: EventSpec, xyz: tuple[float, float, float] | Non
     elif ev.action == "remove_node":
         graph.remove_node(ev.id)
     elif ev.action == "add_edge" or ev.action == "set_transform":
-        e = ev.edge
+        e = ev.edge_spec
         if xyz is not None:
             e = replace(e, xyz=xyz)
         apply_edge(graph, e)
     elif ev.action == "remove_edge":
-        e = ev.edge
+        e = ev.edge_spec
         if e.is_transform:
             graph.remove_transform(e.source, e.target)
         else:
@@ -146,7 +155,9 @@ class ScenarioPump:
         self.graph = graph
         self.t0 = t0
         self.events = deque(scenario.events)
-        self.moving: dict[tuple[str, str], tuple[float, np.ndarray, np.ndarray, tuple]] = {}
+        # (source, target) -> (start time, start xyz, velocity, rotation keywords)
+        self.moving: dict[tuple[str, str],
+                          tuple[float, np.ndarray, np.ndarray, dict[str, tuple[float, ...]]]] = {}
         self.applied = 0
 
     def __call__(self, now: float) -> None:
@@ -157,7 +168,7 @@ class ScenarioPump:
             apply_event(self.graph, ev)
             self.applied += 1
             if ev.action == "set_transform" and ev.velocity is not None:
-                e = ev.edge
+                e = ev.edge_spec
                 self.moving[(e.source, e.target)] = (self.t0 + ev.at, np.array(e.xyz),
                                                      np.array(ev.velocity), e.rotation)
         for (source, target), (ts, xyz0, v, rotation) in self.moving.items():

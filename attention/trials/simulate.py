@@ -77,7 +77,7 @@ class Simulation:
         self.neck, self.bus_name = build_fake_neck(self.config, self.clock, seed=seed,
                                                    servo_options=servo_options)
         self.clients: list[AttentionClient] = []
-        self.server = None
+        server: AttentionServer | None = None
         try:
             from neck_driver.fake import get_bus
 
@@ -85,7 +85,7 @@ class Simulation:
             self.head = HeadModel.from_config(self.config)
             self.metrics = Metrics(self.head, settle_velocity=settle_velocity,
                                    record_timeline=record_timeline)
-            self.server = AttentionServer(
+            server = AttentionServer(
                 self.graph, self.neck, config=self.config, policy=self.policy, clock=self.clock,
                 robot=scenario.robot, dwell=dwell, tick=tick, seed=seed,
                 settle_velocity=settle_velocity, listeners=[MetricsRecorder(self.metrics)],
@@ -93,12 +93,13 @@ class Simulation:
             self.t0 = self.clock.now()
             self.metrics.start(self.t0)
             self.pump = scenario.tick_hook(self.graph, self.t0)
-            self.clients = make_clients(self.graph, self.server, clock=self.clock,
+            self.clients = make_clients(self.graph, server, clock=self.clock,
                                         points=scenario.client_points)
-            self.server.tick_hooks.append(self.pump)
+            server.tick_hooks.append(self.pump)
         except BaseException:
-            self.close()
+            self._close(server)
             raise
+        self.server = server
         self.seed, self.dwell, self.tick = seed, dwell, tick
 
     def run(self, duration: float) -> Report:
@@ -108,12 +109,15 @@ class Simulation:
                                    points_ever_unreachable=self.server.ever_unreachable)
 
     def close(self) -> None:
+        self._close(self.server)
+
+    def _close(self, server: AttentionServer | None) -> None:
         from neck_driver.fake import unregister_bus
 
         for c in self.clients:
             c.close(remove_points=False)
-        if self.server is not None:
-            self.server.close()
+        if server is not None:
+            server.close()
         try:
             self.neck.close()
         finally:

@@ -16,7 +16,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from system_rig import bus_names, demo_graph, run_with, scene
+from system_rig import (  # type: ignore[import-not-found]  # on sys.path: conftest.py
+    bus_names,
+    demo_graph,
+    run_with,
+    scene,
+)
 
 from attention import AttentionSystem, FaultPolicy, SystemStatus
 from kg import Graph

@@ -12,7 +12,12 @@ import threading
 import time
 
 import pytest
-from system_rig import bus_names, demo_graph, run_with, scene
+from system_rig import (  # type: ignore[import-not-found]  # on sys.path: conftest.py
+    bus_names,
+    demo_graph,
+    run_with,
+    scene,
+)
 
 from attention import AttentionSystem, FaultPolicy
 from attention.clients import ObjectClient

@@ -10,8 +10,7 @@ from hypothesis import strategies as st
 from attention.planning import ProfileMetric, axis_time, move_time_matrix
 
 # Subnormal angles are not poses a head can tell apart (sqrt(5e-324 / a) underflows to 0).
-_angle = dict(allow_subnormal=False)
-pose = st.tuples(st.floats(-3, 3, **_angle), st.floats(-2, 2, **_angle))
+pose = st.tuples(st.floats(-3, 3, allow_subnormal=False), st.floats(-2, 2, allow_subnormal=False))
 metrics = st.builds(
     ProfileMetric,
     st.floats(0.1, 10), st.floats(0.1, 50), st.floats(0.1, 10), st.floats(0.1, 50),

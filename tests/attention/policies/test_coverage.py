@@ -5,10 +5,15 @@ points aimed ahead, unreachable points never credited, and its exact camera test
 from __future__ import annotations
 
 import copy
+import sys
 
 import numpy as np
 import pytest
-import tomllib
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10: the backport (a dependency there)
+    import tomli as tomllib
 
 from attention.kinematics import HeadModel
 from attention.policies import make_policy, policy_names

@@ -4,10 +4,15 @@ from __future__ import annotations
 
 import copy
 import math
+import sys
 
 import pytest
 import tomli_w
-import tomllib
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10: the backport (a dependency there)
+    import tomli as tomllib
 
 from attention.clients import TABLE_POINTS
 from attention.kinematics import HeadModel
