@@ -107,7 +107,7 @@ def neck_is_a_head(neck: Neck) -> Head:
     return neck                     # mypy checks that Neck has every member of Head
 
 
-def test_a_head_that_is_no_neck_is_driven_and_attends_every_point():
+def test_a_head_that_is_no_neck_is_driven_and_attends_every_point() -> None:
     clock = SimClock()
     head: Head = KinematicHead(clock)
     g = Graph()
