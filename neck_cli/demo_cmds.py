@@ -118,7 +118,7 @@ def _out_problem(out: Path) -> str | None:
 
 
 def run_demo(args: argparse.Namespace) -> int:
-    from attention.experiments import run_grid, table_rows
+    from attention.trials.experiments import run_grid, table_rows
 
     duration = QUICK_S if args.quick else args.duration
     if duration is not None and not (math.isfinite(duration) and duration > 0):
@@ -158,7 +158,7 @@ def run_demo(args: argparse.Namespace) -> int:
     results = run_grid(duration=duration, seed=args.seed, jobs=jobs, progress=progress)
     rows = table_rows(results)
     print("  figures ...", file=sys.stderr, flush=True)
-    from attention.figures import write_figures
+    from attention.trials.figures import write_figures
 
     try:
         figures = write_figures(results, out)

@@ -86,10 +86,10 @@ def _seed(name: str):
     A TOML file whose top-level keys are all among ``schema``, ``nodes`` and ``edges`` is
     a kg graph file, read by :func:`kg.load_graph`; anything else (a bundled scene's name
     included) is a scenario, read and validated whole by
-    :func:`attention.scenario.load_scenario` as ``neck simulate`` reads it.
+    :func:`attention.trials.scenario_file.load_scenario` as ``neck simulate`` reads it.
     """
     import kg
-    from attention.scenario import ScenarioError, load_scenario, scenario_path
+    from attention.trials.scenario_file import ScenarioError, load_scenario, scenario_path
     from neck_driver.files import TOMLDecodeError, parse_toml
 
     path = scenario_path(name)

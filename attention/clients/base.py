@@ -1,30 +1,17 @@
 """The attention client base class and the registry of clients by stimulus type.
 
-Owns :class:`AttentionClient`: a client for one stimulus type watches the graph (through
-subscriptions, never by polling) and keeps, for every instance of its type, the server's
-points in step with the graph. An instance is *active* while
+An :class:`AttentionClient` for one stimulus type watches the graph through subscriptions
+(never by polling) and keeps the sink's points in step with it. An instance is *active*
+while a ``want_see`` text edge goes from a node of type ``robot`` to it and its frame
+resolves to that robot's frame; then the client sends its points, stamped in the
+instance's own frame (so a transform update needs nothing: the server resolves points
+every cycle), and when it stops being active removes exactly that instance. A new
+stimulus type is a small subclass with ``type_name`` and ``points``, decorated with
+:func:`register_client`. Clients never talk to the head.
 
-* a text edge ``want_see`` goes from a node of type ``robot`` to it, and
-* its frame resolves to that robot node's frame (a transform chain exists).
-
-When an instance becomes active the client sends its points, stamped in the instance's
-own frame (the node id), ids ``type.instance.k``; when it stops being active the client
-asks the server to remove exactly that instance (type and instance match, so ``table.t1``
-never takes ``table.t10`` with it). Transform *updates* need nothing: the points live in
-the instance frame and the server resolves them every cycle, which is how a walking
-person's point follows the person.
-
-A new stimulus type is a small subclass with ``type_name`` and ``points`` (or an
-override of :meth:`AttentionClient.points_for`), decorated with :func:`register_client`.
-Clients never talk to the neck; they only know a :class:`attention.points.PointSink`.
-It does not own what happens to the points afterwards (the server).
-
-A client whose graph callback raises (a bug in a subclass, a point list that cannot be
-built) is disabled, alone: the error is logged on ``attention.clients`` with its type and
-the client's name, the client unsubscribes and takes its points out of the sink (nobody
-would keep them up to date any more), ``disabled``/``error`` say so and ``on_error(client,
-exc)`` is told. kg would log and count the exception and go on delivering; that would
-leave a half-updated client running.
+A client whose graph callback raises is disabled alone: logged on ``attention.clients``
+with its type and name, unsubscribed, its points taken out of the sink, ``on_error``
+told.
 """
 
 from __future__ import annotations
@@ -32,9 +19,10 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
-from ..points import AttentionPoint, PointSink, make_points
+from ..points import XYZ, AttentionPoint, PointSink, make_points
+from ..registry import Registry
 
 __all__ = ["AttentionClient", "CLIENTS", "register_client", "make_clients", "WANT_SEE", "ROBOT_TYPE"]
 
@@ -42,6 +30,11 @@ WANT_SEE = "want_see"
 ROBOT_TYPE = "robot"
 
 logger = logging.getLogger("attention.clients")
+
+
+def _xyzs(points: Sequence[Sequence[float]]) -> list[XYZ]:
+    # The point records check the length when they are made.
+    return [cast(XYZ, tuple(map(float, p))) for p in points]
 
 
 class AttentionClient:
@@ -59,11 +52,10 @@ class AttentionClient:
         self.graph = graph
         self.sink = sink
         self.clock = clock
-        self._points = [tuple(map(float, p)) for p in (points if points is not None else self.points)]
+        self._points = _xyzs(points if points is not None else self.points)
         if not self._points:
             raise ValueError(f"the {self.type_name} client needs at least one point")
-        self._instance_points = {k: [tuple(map(float, p)) for p in v]
-                                 for k, v in (instance_points or {}).items()}
+        self._instance_points = {k: _xyzs(v) for k, v in (instance_points or {}).items()}
         self._lock = threading.RLock()
         self._wanted: set[str] = set()     # instances with a want_see edge seen
         self.active: set[str] = set()      # instances whose points the sink holds
@@ -193,17 +185,12 @@ class AttentionClient:
         self.close()
 
 
-CLIENTS: dict[str, type[AttentionClient]] = {}
+CLIENTS: Registry[type[AttentionClient]] = Registry("client", "type_name")
 
 
 def register_client(cls: type[AttentionClient]) -> type[AttentionClient]:
     """Class decorator: the client for stimulus type ``cls.type_name``."""
-    if not cls.type_name:
-        raise ValueError(f"{cls.__name__} has no type_name")
-    if CLIENTS.get(cls.type_name, cls) is not cls:
-        raise ValueError(f"type {cls.type_name!r} already has a client: {CLIENTS[cls.type_name].__name__}")
-    CLIENTS[cls.type_name] = cls
-    return cls
+    return CLIENTS.register(cls)
 
 
 def make_clients(graph: Any, sink: PointSink, *, clock: Any = None,
@@ -218,8 +205,6 @@ def make_clients(graph: Any, sink: PointSink, *, clock: Any = None,
     names = list(CLIENTS) if types is None else list(types)
     out = []
     for name in names:
-        if name not in CLIENTS:
-            raise ValueError(f"no client for type {name!r}; known: {', '.join(CLIENTS)}")
-        out.append(CLIENTS[name](graph, sink, clock=clock, points=points.get(name),
-                                 on_error=on_error))
+        out.append(CLIENTS.lookup(name)(graph, sink, clock=clock, points=points.get(name),
+                                        on_error=on_error))
     return out

@@ -1,7 +1,8 @@
 """A lower bound on the maximum unattended time that ANY schedule must let some point reach.
 
-Owns: `lower_bound` and its proof. It does not plan: it needs only the points' target poses,
-conservative region extents, the move-time metric and the dwell.
+`lower_bound` needs only the points' target poses, conservative region extents, the
+move-time metric and the dwell; it does not plan. The proof below is what makes the number
+sound: change the code only with it.
 
 Schedule model
 --------------
@@ -81,11 +82,17 @@ import numpy as np
 
 from .fixations import _masks, clique_candidates, components
 from .fovea import as_limits, boxes_overlap, pose_boxes
-from .setcover import solve_set_cover
+from .setcover import SearchState, solve_set_cover
 from .tour import held_karp, held_karp_path
 
-__all__ = ["LowerBound", "lower_bound", "one_tree_bound", "mst_cost", "region_times",
+__all__ = ["LowerBound", "NOTE", "lower_bound", "one_tree_bound", "mst_cost", "region_times",
            "max_independent_set"]
+
+#: What a reported bound is about (the summary's ``lower_bound.note``).
+NOTE = ("lower bound on the largest gap of dwell-credited attention (any schedule, this "
+        "head, fovea and dwell); the seen metric also counts points passing through the "
+        "fovea during moves and can come out lower. Changing scenes: maximum over static "
+        "phases")
 
 
 @dataclass(frozen=True)
@@ -182,18 +189,18 @@ def max_independent_set(compat: np.ndarray, node_budget: int = 20000) -> tuple[l
     adj = [int(sum(1 << j for j in np.flatnonzero(compat[i]) if j != i)) for i in range(n)]
     order = np.argsort(compat.sum(axis=1), kind="stable")
     best = _greedy_independent(compat, order)
-    state = {"best": list(best), "nodes": 0, "aborted": False}
+    state = SearchState(list(best))
 
     def search(cand: int, cur: list[int]) -> None:
-        state["nodes"] += 1
-        if state["nodes"] > node_budget:
-            state["aborted"] = True
-        if state["aborted"]:
+        state.nodes += 1
+        if state.nodes > node_budget:
+            state.aborted = True
+        if state.aborted:
             return
-        if len(cur) + cand.bit_count() <= len(state["best"]):
+        if len(cur) + cand.bit_count() <= len(state.best):
             return
         if not cand:
-            state["best"] = list(cur)
+            state.best = list(cur)
             return
         v = (cand & -cand).bit_length() - 1
         cur.append(v)
@@ -203,7 +210,7 @@ def max_independent_set(compat: np.ndarray, node_budget: int = 20000) -> tuple[l
             search(cand & ~(1 << v), cur)
 
     search((1 << n) - 1, [])
-    return sorted(state["best"]), not state["aborted"]
+    return sorted(state.best), not state.aborted
 
 
 def _greedy_independent(compat: np.ndarray, order) -> list[int]:

@@ -1,41 +1,15 @@
-"""`CoveragePlanner`: the state of the coverage policy (fixations, tour, cursor) across updates.
+"""`CoveragePlanner`: the coverage policy's fixations, tour and cursor, kept across updates.
 
-Owns: turning each update of the point set into a plan (full build the first time or when
-asked, incremental repair otherwise), the cyclic cursor that says where to look next with
-the paper's fairness, and aiming at moving points. It does not talk to the neck, the graph
-or the server; it is fed plain arrays and callables and is deterministic.
-
-Update. `update(point_ids, poses, ...)` diffs against the previous call:
-* removed points leave their fixation; an emptied fixation is spliced out of the tour;
-* a moved point that its fixation still holds stays, and the fixation re-centres on its
-  members; one it no longer holds is detached and placed again like a new point;
-* new (and detached, and previously unreachable but moved) points are first given to an
-  existing fixation that already holds them, otherwise grouped among themselves by the set
-  cover of `fixations.py`, each group merged into an existing fixation when a shifted pose
-  holds both (cheapest in extra travel), else inserted as a new fixation at its cheapest
-  place in the tour;
-* the fixations near a change (their points' boxes touch) are tried for dissolving: when
-  the other fixations can take all of a fixation's points for less extra travel than the
-  dwell and legs it costs, it goes (this keeps the cover near minimum as points churn);
-* a few best-improvement Or-opt / 2-opt moves polish the tour from where it is; they never
-  flip its direction. `rebuild=True` (or the first call) plans from scratch and orients the
-  new tour like the old one.
-
-Cursor and fairness (`cursor.py`). `next_fixation` walks the tour cyclically from the last
-fixation it returned. Each point is credited (for fairness) by the one fixation it is assigned to; a
-fixation is skipped while all its points were already credited in this cycle, and a new
-cycle starts only when every current point has been. So within a cycle no point is
-credited twice before every other point was once, also across repairs (a new point joins
-the current cycle). After a repair the walk continues with the successor of the last
-fixation in the new tour (if that fixation was removed, with its old successor). At run
-time the server may still credit every point in the fovea during a dwell; report such
-extra credits with `mark_attended` (the paper's rule 3) and the walk skips what is done.
-
-Moving points. With `velocities` (rad/s of the target poses), `next_fixation` aims the
-fixation at where its points will be when the head arrives: aim = pose + v (move_time +
-lead), iterated to a fixed point (at most 4 rounds), v the mean velocity of the fixation's
-points. The poses of an update are taken as "now": call `update` right before
-`next_fixation`.
+Each `update` of the point set gives a `Plan`: a full build the first time or when asked
+(`rebuild=True`; the new tour is oriented like the old one), else an incremental repair
+(`repair.py`: removed points leave, moved points re-centre or are placed again, new
+points join a fixation that holds them or get one, near-redundant fixations dissolve,
+a few Or-opt / 2-opt moves polish the tour without flipping it). `next_fixation` walks the
+tour cyclically with the paper's fairness (`cursor.py`): no point is credited twice
+before every other point was once, across repairs too; `mark_attended` reports extra
+credits (the paper's rule 3). With velocities it aims ahead (`aim.py`). Pure and
+deterministic: plain arrays and callables in, no neck, graph or server. docs/design.md
+("The coverage planner") has the rules in full.
 """
 
 from __future__ import annotations
@@ -44,9 +18,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .aim import lead_aim
 from .cursor import Cursor
+from .extents import ExtentCache
 from .fixations import plan_fixations
-from .fovea import as_limits, clamp_to_limits, pose_boxes, probe_extents
+from .fovea import Covers, as_limits, pose_boxes
 from .metric import move_time_matrix
 from .plan import Fixation, Plan, Target
 from .repair import (
@@ -61,7 +37,7 @@ from .repair import (
 from .slide import slide_poses
 from .tour import cheapest_insertion, direction_vote, improve, legs, orient_like, solve_tour
 
-__all__ = ["CoveragePlanner", "Plan", "Fixation", "Target"]   # the records live in plan.py
+__all__ = ["CoveragePlanner", "Fixation", "Plan", "Target"]
 
 
 class CoveragePlanner:
@@ -99,42 +75,18 @@ class CoveragePlanner:
         self._targets = np.zeros((0, 2))
         self._vel: np.ndarray | None = None
         self._extents = np.zeros((0, 2))
-        self._covers = None
+        self._covers: Covers | None = None        # this update's, set by update()
         self._fixes: dict[int, Fix] = {}
         self._tour: list[int] = []
         self._unreachable: set = set()
         self._next_key = 0
         self._cursor = Cursor()
         self._plan: Plan | None = None
-        self._probe_cache: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._extents_cache = ExtentCache(pose_tol)
 
     # ------------------------------------------------------------------ inputs
     def _mm(self, A, B) -> np.ndarray:
         return move_time_matrix(self.metric, A, B)
-
-    def _extents_for(self, ids, targets, covers, extents) -> np.ndarray:
-        if extents is not None:
-            e = np.array(extents, dtype=float).reshape(-1, 2)
-            if len(e) != len(ids):
-                raise ValueError("extents must have one row per point")
-            return e
-        if self.fovea is not None and hasattr(self.fovea, "half_extents"):
-            return np.asarray(self.fovea.half_extents(targets), dtype=float)
-        # Black-box covers: probe only points that are new or moved since the last probe.
-        out = np.zeros((len(ids), 2))
-        todo = []
-        for i, pid in enumerate(ids):
-            hit = self._probe_cache.get(pid)
-            if hit is not None and np.allclose(hit[0], targets[i], atol=self.pose_tol, rtol=0):
-                out[i] = hit[1]
-            else:
-                todo.append(i)
-        if todo:
-            out[todo] = probe_extents(covers, targets, idx=todo)
-            for i in todo:
-                self._probe_cache[ids[i]] = (targets[i].copy(), out[i].copy())
-        self._probe_cache = {pid: self._probe_cache[pid] for pid in ids}
-        return out
 
     # ------------------------------------------------------------------ update
     def update(self, point_ids: Sequence[str], poses, *, velocities=None, covers=None,
@@ -163,7 +115,7 @@ class CoveragePlanner:
             if self.fovea is None:
                 raise ValueError("no covers given and the planner has no fovea model")
             covers = self.fovea.bind(targets)
-        ext = self._extents_for(ids, targets, covers, extents)
+        ext = self._extents_cache.extents(ids, targets, covers, extents, self.fovea)
         old_ids, old_targets, old_ext = self._ids, self._targets, self._extents
         self._ids, self._targets, self._vel, self._extents, self._covers = (
             ids, targets, vel, ext, covers)
@@ -191,11 +143,17 @@ class CoveragePlanner:
             if removed or added or moved:
                 self._repair(set(removed), added, set(moved))
                 self._plan = self._make_plan(rebuilt=False)
+        assert self._plan is not None
         return self._plan
 
     @property
     def plan(self) -> Plan | None:
         return self._plan
+
+    @property
+    def _cov(self) -> Covers:
+        assert self._covers is not None, "update() sets the covers before anything plans"
+        return self._covers
 
     # ------------------------------------------------------------------ build / repair
     def _new_key(self) -> int:
@@ -204,7 +162,7 @@ class CoveragePlanner:
 
     def _rebuild(self) -> None:
         old_tour, old_fixes, old_last = self._tour, self._fixes, self._cursor.last
-        fs = plan_fixations(self._targets, self._covers, self._extents, self.limits,
+        fs = plan_fixations(self._targets, self._cov, self._extents, self.limits,
                             node_budget=self.node_budget)
         self._unreachable = {self._ids[i] for i in fs.unreachable}
         fixes = {}
@@ -247,7 +205,7 @@ class CoveragePlanner:
 
     def _repair(self, removed: set, added: list[str], moved: set) -> None:
         idx = self._index
-        covers, lo, hi, limits = self._covers, self._lo, self._hi, self.limits
+        covers, lo, hi, limits = self._cov, self._lo, self._hi, self.limits
         self._cursor.forget(removed)
         place: list[int] = [idx[p] for p in added]
         for pid in list(self._unreachable):
@@ -271,7 +229,7 @@ class CoveragePlanner:
             fix.members = [idx[p] for p in kept]
             if touched and fix.members:
                 touched_keys.add(key)
-                held = np.asarray(covers(fix.pose[None], fix.members), dtype=bool)[0]
+                held = np.asarray(covers(fix.pose[None], fix.members), dtype=np.bool_)[0]
                 place.extend(m for m, h in zip(fix.members, held) if not h)
                 fix.members = [m for m, h in zip(fix.members, held) if h]
                 changed_shape |= recentre(fix, lo, hi, covers, limits)
@@ -296,7 +254,7 @@ class CoveragePlanner:
     def _slide(self, passes: int) -> None:
         clo, chi, _, _ = fixation_boxes(self._tour, self._fixes, self._lo, self._hi)
         P = slide_poses(self._tour_poses(), clo, chi,
-                        [self._fixes[k].members for k in self._tour], self._covers, self._mm,
+                        [self._fixes[k].members for k in self._tour], self._cov, self._mm,
                         self.slack, passes=passes)
         for key, pose in zip(self._tour, P):
             self._fixes[key].pose = pose
@@ -310,7 +268,7 @@ class CoveragePlanner:
         gone = False
         for key in near:
             if key in self._fixes and try_dissolve(key, self._tour, self._fixes, self._lo,
-                                                   self._hi, self._covers, self.limits,
+                                                   self._hi, self._cov, self.limits,
                                                    self._mm, self.dwell):
                 self._cursor.spliced(self._tour, key)
                 del self._fixes[key]
@@ -320,15 +278,15 @@ class CoveragePlanner:
     def _place(self, place: list[int]) -> set:
         """Give every index in `place` a fixation, or mark it unreachable; returns the keys
         of the fixations that changed."""
-        changed = set()
+        changed: set[int] = set()
         if not place:
             return changed
         place = sorted(set(place))
-        covers, lo, hi, limits = self._covers, self._lo, self._hi, self.limits
+        covers, lo, hi, limits = self._cov, self._lo, self._hi, self.limits
         rest = list(place)
         if self._tour:
             P = self._tour_poses()
-            held = np.asarray(covers(P, place), dtype=bool).reshape(len(P), len(place))
+            held = np.asarray(covers(P, place), dtype=np.bool_).reshape(len(P), len(place))
             scale = np.maximum(self._extents[place], 1e-12)
             off = np.max(np.abs(P[:, None, :] - self._targets[place][None]) / scale[None], axis=2)
             off = np.where(held, off, np.inf)
@@ -344,8 +302,8 @@ class CoveragePlanner:
         fs = plan_fixations(self._targets, covers, self._extents, limits, idx=rest,
                             node_budget=self.node_budget)
         self._unreachable |= {self._ids[i] for i in fs.unreachable}
-        for pose, mem in zip(fs.poses, fs.members):
-            mem = [int(i) for i in mem]
+        for pose, group in zip(fs.poses, fs.members):
+            mem = [int(i) for i in group]
             hit = best_absorb(mem, self._tour, self._fixes, lo, hi, covers, limits, self._mm)
             if hit is not None and hit[2] <= self.dwell + insertion_cost(self._mm, self._tour_poses(), pose):
                 fix = self._fixes[hit[0]]
@@ -374,8 +332,8 @@ class CoveragePlanner:
             fix.ids = [ids[i] for i in fix.members]
         P = self._tour_poses()
         reach = [i for i, pid in enumerate(ids) if pid not in self._unreachable]
-        held = (np.asarray(self._covers(P, reach), dtype=bool).reshape(len(P), len(reach))
-                if len(P) and reach else np.zeros((len(P), 0), dtype=bool))
+        held = (np.asarray(self._cov(P, reach), dtype=np.bool_).reshape(len(P), len(reach))
+                if len(P) and reach else np.zeros((len(P), 0), dtype=np.bool_))
         rows, cols = np.nonzero(held)
         holds: list[list[str]] = [[] for _ in range(len(P))]
         for r, c in zip(rows.tolist(), cols.tolist()):
@@ -402,26 +360,15 @@ class CoveragePlanner:
             start = int(np.argmin(d))
         pick, credit = self._cursor.next(self._tour, lambda k: self._fixes[k].ids, start)
         aim, eta = self._aim(self._fixes[pick], current_pose)
+        assert self._plan is not None           # a tour comes from a plan
         fx = next(f for f in self._plan.fixations if f.key == pick)
         return Target(fx, (float(aim[0]), float(aim[1])), eta, credit, self._cursor.cycle)
 
     def _aim(self, fix: Fix, current_pose) -> tuple[np.ndarray, float]:
-        aim = fix.pose.copy()
         cur = None if current_pose is None else np.asarray(current_pose, dtype=float)
-        eta = 0.0 if cur is None else float(self._mm(cur[None], aim[None])[0, 0])
-        if self._vel is not None and fix.members and cur is not None:
-            v = self._vel[fix.members].mean(axis=0)
-            if np.any(v):
-                # Fixed-point iteration aim = pose + v (eta(aim) + lead); it contracts when
-                # the points are slower than the head, a few rounds are plenty.
-                for _ in range(4):
-                    new = clamp_to_limits(fix.pose + v * (eta + self.lead_s), self.limits)
-                    done = np.max(np.abs(new - aim)) < 1e-4
-                    aim = new
-                    eta = float(self._mm(cur[None], aim[None])[0, 0])
-                    if done:
-                        break
-        return aim, eta
+        v = (self._vel[fix.members].mean(axis=0)
+             if self._vel is not None and fix.members else None)
+        return lead_aim(fix.pose, v, cur, self._mm, self.lead_s, self.limits)
 
     def mark_attended(self, point_ids) -> None:
         """Count extra credits in the current cycle (e.g. points the server saw in the fovea)."""

@@ -1,22 +1,17 @@
 """Minimum set cover over small universes, as Python-int bitmasks.
 
-Owns: `solve_set_cover` (greedy, redundancy pruning and "two sets for one" swaps, then a
-depth-first branch and bound seeded with that cover and stopped by a node budget, then the
-swaps again if it was stopped) and `packing_lower_bound`.
-It knows nothing about poses: `fixations.py` turns candidate poses into sets.
-
-Lower bound used for pruning ("packing"): elements chosen so that no candidate set contains
-two of them need one set each. Two elements are "co-coverable" when some set holds both;
-picking an element and discarding every element co-coverable with it, repeatedly, yields
-such a packing. The solver first relabels the elements so that the lowest bit, which the
-packing picks first, is the element with the fewest co-coverable ones: the packing then
-comes out larger (a stronger bound, more pruning, more proofs within the budget). With box regions this is an independent set of the compatibility graph, the
-same object the attention lower bound uses.
+:func:`solve_set_cover`: greedy, redundancy pruning and "two sets for one" swaps, then a
+depth-first branch and bound seeded with that cover and stopped by a node budget, then
+the swaps again if it was stopped. It prunes with :func:`packing_lower_bound`: elements no
+candidate set holds two of need one set each; picking the element with the fewest
+co-coverable ones first makes the packing larger and the bound stronger. It knows no
+poses: ``fixations`` turns candidate poses into sets.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import NamedTuple
 
 __all__ = ["solve_set_cover", "packing_lower_bound", "greedy_cover", "swap_two_for_one",
@@ -122,6 +117,15 @@ def swap_two_for_one(sets: Sequence[int], chosen: Sequence[int], target: int) ->
     return chosen
 
 
+@dataclass
+class SearchState:
+    """A branch and bound's running state: the best solution so far, nodes used, stopped."""
+
+    best: list[int]
+    nodes: int = 0
+    aborted: bool = False
+
+
 def solve_set_cover(sets: Sequence[int], universe: int, *, node_budget: int = 20000
                     ) -> CoverResult:
     """Minimum cover of {0..universe-1} by `sets`.
@@ -147,31 +151,32 @@ def solve_set_cover(sets: Sequence[int], universe: int, *, node_budget: int = 20
         for e in _bits(sets[i]):
             holders[e].append(i)
     max_size = max(s.bit_count() for s in sets)
-    state = {"nodes": 0, "best": list(best), "aborted": False}
+    state = SearchState(list(best))
 
     def search(uncovered: int, chosen: list[int]) -> None:
-        if state["aborted"]:
+        if state.aborted:
             return
-        state["nodes"] += 1
-        if state["nodes"] > node_budget:
-            state["aborted"] = True
+        state.nodes += 1
+        if state.nodes > node_budget:
+            state.aborted = True
             return
         if not uncovered:
-            if len(chosen) < len(state["best"]):
-                state["best"] = list(chosen)
+            if len(chosen) < len(state.best):
+                state.best = list(chosen)
             return
         need = max(packing_lower_bound(uncovered, co),
                    -(-uncovered.bit_count() // max_size))
-        if len(chosen) + need >= len(state["best"]):
+        if len(chosen) + need >= len(state.best):
             return
         # Branch on the uncovered element with the fewest holders: every cover contains one.
-        options = None
+        options: list[int] | None = None
         for e in _bits(uncovered):
             h = holders[e]
             if options is None or len(h) < len(options):
                 options = h
                 if len(h) == 1:
                     break
+        assert options is not None      # uncovered is not empty
         ranked = sorted(options, key=lambda i: -(sets[i] & uncovered).bit_count())
         seen_gain = set()
         for i in ranked:
@@ -184,7 +189,7 @@ def solve_set_cover(sets: Sequence[int], universe: int, *, node_budget: int = 20
             chosen.pop()
 
     search(target, [])
-    best = state["best"]
-    if state["aborted"]:
+    best = state.best
+    if state.aborted:
         return CoverResult(swap_two_for_one(sets, best, target), False, root_lb)
     return CoverResult(best, True, len(best))

@@ -189,7 +189,7 @@ def _simulate_json(scenario: str, *argv: str) -> dict:
 
 
 def _simulate_keys() -> set[str]:
-    return set(_simulate_json(str(ROOT / "attention" / "scenarios" / "exp1.toml"),
+    return set(_simulate_json(str(ROOT / "attention" / "trials" / "scenarios" / "exp1.toml"),
                               "--duration", "1"))
 
 
