@@ -17,8 +17,12 @@ from typing import Any
 
 import numpy as np
 
+from neck_driver.units import RAD_PER_TICK
+
 __all__ = [
     "HeadModel",
+    "CameraCovers",
+    "LIMIT_MARGIN_TICKS",
     "Aim",
     "REACHABLE",
     "TOO_CLOSE",
@@ -46,6 +50,8 @@ REASONS = {
 }
 
 _TWO_PI = 2.0 * math.pi
+#: Steps of the encoder kept between an aimed pose and a joint limit.
+LIMIT_MARGIN_TICKS = 3
 
 
 @dataclass(frozen=True)
@@ -80,6 +86,7 @@ class HeadModel:
     fovea: float = 0.5
     pan_limits: tuple[float, float] = (-math.pi, math.pi)
     tilt_limits: tuple[float, float] = (-math.pi / 2, math.pi / 2)
+    tick: float = RAD_PER_TICK
 
     def __post_init__(self) -> None:
         for name in ("pan_axis", "tilt_offset", "camera_offset"):
@@ -96,6 +103,8 @@ class HeadModel:
             if not lo <= hi:
                 raise ValueError(f"{name} must be (lo, hi) with lo <= hi")
             object.__setattr__(self, name, (lo, hi))
+        if not 0 < self.tick < 0.1:
+            raise ValueError(f"tick must lie in (0, 0.1) rad, got {self.tick}")
 
     @classmethod
     def from_config(cls, config: Any) -> HeadModel:
@@ -111,6 +120,28 @@ class HeadModel:
             pan_limits=(config.pan.min, config.pan.max),
             tilt_limits=(config.tilt.min, config.tilt.max),
         )
+
+    # -- margins ----------------------------------------------------------------
+
+    @property
+    def fovea_margin(self) -> float:
+        """What planning shrinks the fovea by: one step of the joints' encoder, so that a
+        head stopping a step off its goal still holds every planned point."""
+        return self.tick
+
+    @property
+    def limit_margin(self) -> float:
+        """How far inside the joint limits the attention system aims (LIMIT_MARGIN_TICKS
+        steps): a goal at the very limit can round past it."""
+        return LIMIT_MARGIN_TICKS * self.tick
+
+    @property
+    def aim_limits(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """((pan_lo, pan_hi), (tilt_lo, tilt_hi)): the limits less :attr:`limit_margin`."""
+        m = self.limit_margin
+        (plo, phi), (tlo, thi) = self.pan_limits, self.tilt_limits
+        return ((min(plo + m, 0.5 * (plo + phi)), max(phi - m, 0.5 * (plo + phi))),
+                (min(tlo + m, 0.5 * (tlo + thi)), max(thi - m, 0.5 * (tlo + thi))))
 
     # -- fovea ------------------------------------------------------------------
 
@@ -167,39 +198,69 @@ class HeadModel:
         r = self.camera_rotation(pan, tilt)
         return (p - self.camera_position(pan, tilt)) @ r
 
-    def in_fovea(self, pan: float, tilt: float, points: Any) -> np.ndarray:
-        """Boolean per point: inside the fovea with the head at (pan, tilt).
-
-        NaN points (unresolved frames) are never in the fovea.
-        """
-        v = self.to_camera(pan, tilt, points)
-        th, tv = self.fovea_tangents
-        x = v[..., 0]
-        with np.errstate(invalid="ignore"):
-            return (x > 0) & (np.abs(v[..., 1]) <= th * x) & (np.abs(v[..., 2]) <= tv * x)
-
-    def in_fovea_many(self, pans: Any, tilts: Any, points: Any) -> np.ndarray:
-        """``(M, N)`` fovea matrix for M head poses and N robot-frame points (planners)."""
-        pan = np.atleast_1d(np.asarray(pans, dtype=float))
-        tilt = np.atleast_1d(np.asarray(tilts, dtype=float))
-        p = np.atleast_2d(np.asarray(points, dtype=float))
+    def camera_coordinates(self, pan: Any, tilt: Any, points: Any
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(vx, vy, vz): robot-frame ``points`` (``(..., 3)``) in the camera frame of each
+        pose, broadcasting ``pan``/``tilt`` against the points' leading axes."""
+        pan = np.asarray(pan, dtype=float)
+        tilt = np.asarray(tilt, dtype=float)
+        p = np.asarray(points, dtype=float)
         cp, sp, ct, st = np.cos(pan), np.sin(pan), np.cos(tilt), np.sin(tilt)
-        # Camera frame axes in the robot frame (columns of Rz(pan) Ry(-tilt)), per pose.
-        ax = np.stack([cp * ct, sp * ct, st], axis=-1)
-        ay = np.stack([-sp, cp, np.zeros_like(pan)], axis=-1)
-        az = np.stack([-cp * st, -sp * st, ct], axis=-1)
         t, c, p0 = self.tilt_offset, self.camera_offset, self.pan_axis
+        # Camera centre C = p0 + Rz(pan) (t + Ry(-tilt) c), in the pan frame first.
         lx = t[0] + ct * c[0] - st * c[2]
-        ly = np.full_like(pan, t[1] + c[1])
+        ly = t[1] + c[1]
         lz = t[2] + st * c[0] + ct * c[2]
-        centre = np.stack([p0[0] + cp * lx - sp * ly, p0[1] + sp * lx + cp * ly, p0[2] + lz], axis=-1)
-        d = p[None, :, :] - centre[:, None, :]
-        x = np.einsum("mnk,mk->mn", d, ax)
-        y = np.einsum("mnk,mk->mn", d, ay)
-        z = np.einsum("mnk,mk->mn", d, az)
-        th, tv = self.fovea_tangents
+        dx = p[..., 0] - (p0[0] + cp * lx - sp * ly)
+        dy = p[..., 1] - (p0[1] + sp * lx + cp * ly)
+        dz = p[..., 2] - (p0[2] + lz)
+        # v = R^T d with R = Rz(pan) Ry(-tilt).
+        fwd = dx * cp + dy * sp
+        return fwd * ct + dz * st, dy * cp - dx * sp, dz * ct - fwd * st
+
+    def fovea_slack(self, pan: Any, tilt: Any, points: Any, margin: float = 0.0) -> np.ndarray:
+        """How far inside the fovea (half-angles shrunk by ``margin`` rad) each point is,
+        per (pose, point) pair: min(th vx - |vy|, tv vx - |vz|), >= 0 inside; NaN for NaN
+        points. Concave along either joint near the centre, which the searches rely on."""
+        return self._slack(pan, tilt, points, margin)[0]
+
+    def fovea_mask(self, pan: Any, tilt: Any, points: Any, margin: float = 0.0) -> np.ndarray:
+        """THE fovea test: per (pose, point) pair, broadcasting ``pan``/``tilt`` against the
+        leading axes of ``points`` (``(..., 3)``, robot frame), the half-angles shrunk by
+        ``margin`` radians. A point is in it when it is ahead of the lens and its slack
+        (:meth:`fovea_slack`) is >= 0; NaN points never are.
+
+        Planning (with the tick margin), crediting and the metrics (with none) all call
+        this one function, so they can never disagree about what the camera sees."""
+        slack, vx = self._slack(pan, tilt, points, margin)
         with np.errstate(invalid="ignore"):
-            return (x > 0) & (np.abs(y) <= th * x) & (np.abs(z) <= tv * x)
+            return (vx > 0) & (slack >= 0)
+
+    def _slack(self, pan: Any, tilt: Any, points: Any, margin: float
+               ) -> tuple[np.ndarray, np.ndarray]:
+        th, tv = self.fovea_tangents
+        if margin:
+            th = math.tan(max(math.atan(th) - margin, 1e-6))
+            tv = math.tan(max(math.atan(tv) - margin, 1e-6))
+        vx, vy, vz = self.camera_coordinates(pan, tilt, points)
+        return np.minimum(th * vx - np.abs(vy), tv * vx - np.abs(vz)), vx
+
+    def in_fovea(self, pan: float, tilt: float, points: Any) -> np.ndarray:
+        """Boolean per point: inside the fovea with the head at (pan, tilt) (crediting and
+        the metrics: no margin). NaN points (unresolved frames) are never in the fovea."""
+        return self.fovea_mask(pan, tilt, points)
+
+    def in_fovea_many(self, pans: Any, tilts: Any, points: Any, margin: float = 0.0) -> np.ndarray:
+        """``(M, N)`` fovea matrix for M head poses and N robot-frame points (planners)."""
+        pan = np.atleast_1d(np.asarray(pans, dtype=float))[:, None]
+        tilt = np.atleast_1d(np.asarray(tilts, dtype=float))[:, None]
+        p = np.atleast_2d(np.asarray(points, dtype=float))
+        return self.fovea_mask(pan, tilt, p[None, :, :], margin)
+
+    def covers(self, points: Any, margin: float = 0.0) -> CameraCovers:
+        """The planner's ``covers(poses, idx)`` over these robot-frame points: this head's
+        :meth:`fovea_mask` with ``margin``."""
+        return CameraCovers(self, points, margin)
 
     # -- inverse ----------------------------------------------------------------
 
@@ -255,3 +316,24 @@ class HeadModel:
         """(pan, tilt, reason) of one point."""
         a = self.aim(point)
         return float(a.pan[0]), float(a.tilt[0]), int(a.reason[0])
+
+
+class CameraCovers:
+    """``covers(poses (m, 2), idx) -> (m, len(idx)) bool``: which points each head pose
+    holds, by :meth:`HeadModel.fovea_mask` (the planner's form of the camera test);
+    :meth:`pairs` tests pose i against point idx[i] only (O(m), for probing regions)."""
+
+    def __init__(self, head: HeadModel, points: Any, margin: float = 0.0):
+        self.head = head
+        self.xyz = np.asarray(points, dtype=float).reshape(-1, 3)
+        self.margin = float(margin)
+
+    def __call__(self, poses: Any, idx: Any) -> np.ndarray:
+        P = np.asarray(poses, dtype=float).reshape(-1, 2)
+        pts = self.xyz[np.asarray(idx, dtype=int)]
+        return self.head.fovea_mask(P[:, 0, None], P[:, 1, None], pts[None, :, :], self.margin)
+
+    def pairs(self, poses: Any, idx: Any) -> np.ndarray:
+        P = np.asarray(poses, dtype=float).reshape(-1, 2)
+        pts = self.xyz[np.asarray(idx, dtype=int)]
+        return self.head.fovea_mask(P[:, 0], P[:, 1], pts, self.margin)

@@ -65,6 +65,7 @@ class Report:
     watchdog: int
     samples: int
     timeline: list[tuple[float, bool, float, float, float]] = field(default_factory=list)
+    unreachable_reasons: dict[str, str] = field(default_factory=dict)   # id -> first reason
 
     def to_dict(self) -> dict[str, Any]:
         d = {k: v for k, v in self.__dict__.items() if k != "timeline"}
@@ -90,7 +91,8 @@ class Metrics:
         self._live: dict[str, float] = {}       # id -> creation time
         self._max_points = 0
         self._attended = 0
-        self._unreachable: dict[str, str] = {}
+        self._unreachable: dict[str, str] = {}  # id -> first reason, ever
+        self._out: set[str] = set()             # unreachable now: holds no epoch open
         self._watchdog = 0
         # sampling state
         self._t0: float | None = None
@@ -139,6 +141,7 @@ class Metrics:
             self._seen.close(pid, t)
             self._obs.close(pid, t)
             self._pending.discard(pid)
+            self._out.discard(pid)
         self._ids_ref = None
         if not self._live:
             self._epoch_start = None
@@ -159,18 +162,34 @@ class Metrics:
             self._maybe_end_epoch(t)
 
     def unreachable(self, pid: str, reason: str, t: float) -> None:
+        """``pid`` is out of reach: reported with its (first) reason, and it no longer holds
+        the epoch open."""
         self._unreachable.setdefault(pid, reason)
+        if pid in self._live:
+            self._out.add(pid)
+            if pid in self._pending:
+                self._pending.discard(pid)
+                self._maybe_end_epoch(t)
+
+    def reachable(self, pid: str, t: float) -> None:
+        """``pid`` is in reach again: the current epoch waits for it."""
+        if pid in self._out:
+            self._out.discard(pid)
+            if self._epoch_start is not None:
+                self._pending.add(pid)
 
     def watchdog(self, t: float) -> None:
         self._watchdog += 1
 
     def _maybe_end_epoch(self, t: float) -> None:
-        if self._epoch_start is not None and not self._pending and self._live:
+        # An epoch needs a point to attend: one of only unreachable points never ends.
+        if (self._epoch_start is not None and not self._pending
+                and len(self._live) > len(self._out)):
             self._epochs.append({"start": self._epoch_start, "end": t,
                                  "time": t - self._epoch_start,
                                  "rotation": self._rotation - self._epoch_rot0})
             self._epoch_start, self._epoch_rot0 = t, self._rotation
-            self._pending = set(self._live)
+            self._pending = set(self._live) - self._out
 
     # -- samples ----------------------------------------------------------------
 
@@ -224,7 +243,8 @@ class Metrics:
     # -- results ----------------------------------------------------------------
 
     def report(self, t_end: float, *, points_ever_unreachable: Iterable[str] = ()) -> Report:
-        """The numbers of the trial so far, open intervals counted up to ``t_end``.
+        """The numbers of the trial so far, open intervals counted up to ``t_end``;
+        ``points_ever_unreachable`` adds ids (a mapping: with their reasons).
 
         Does not change the accumulator (it can be called mid-run).
         """
@@ -250,8 +270,9 @@ class Metrics:
         seen_time = self._seen_time + (extra if self._any_seen else 0.0)
         obs_time = self._obs_time + (extra if self._any_obs else 0.0)
         unreachable = dict(self._unreachable)
+        reasons = getattr(points_ever_unreachable, "get", None)
         for pid in points_ever_unreachable:
-            unreachable.setdefault(pid, "")
+            unreachable.setdefault(pid, reasons(pid, "") if reasons is not None else "")
         return Report(
             duration_s=duration,
             points=self._max_points,
@@ -269,6 +290,7 @@ class Metrics:
             watchdog=self._watchdog,
             samples=self._samples,
             timeline=list(self.timeline),
+            unreachable_reasons=dict(sorted(unreachable.items())),
         )
 
     @property

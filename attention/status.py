@@ -75,6 +75,10 @@ class StatusRecorder(ServerListener):
         with self.lock:
             self.inner.on_unreachable(pid, reason, t)
 
+    def on_reachable(self, pid: str, t: float) -> None:
+        with self.lock:
+            self.inner.on_reachable(pid, t)
+
     def on_watchdog(self, goal: tuple[float, float], state: Any, t: float) -> None:
         with self.lock:
             self.inner.on_watchdog(goal, state, t)

@@ -42,6 +42,9 @@ class MetricsRecorder(ServerListener):
     def on_unreachable(self, pid: str, reason: str, t: float) -> None:
         self.metrics.unreachable(pid, reason, t)
 
+    def on_reachable(self, pid: str, t: float) -> None:
+        self.metrics.reachable(pid, t)
+
     def on_watchdog(self, goal: tuple[float, float], state: Any, t: float) -> None:
         self.metrics.watchdog(t)
 
@@ -83,6 +86,7 @@ class RunResult:
             "observed_fraction": r.observed_fraction,
             "rotation_rad": r.rotation_rad,
             "unreachable": r.unreachable,
+            "unreachable_reasons": r.unreachable_reasons,
             "watchdog": r.watchdog,
             "per_point_max_s": r.per_point_max_s,
             "per_point_max_observed_s": r.per_point_max_observed_s,

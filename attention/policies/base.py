@@ -33,10 +33,13 @@ class PointView:
     """The reachable points at the start of a cycle, in arrival order (rows aligned).
 
     ``seq`` is the arrival number (increasing), ``epoch`` how often each was attended in
-    its round-numbering, ``xyz`` robot-frame positions, ``pan``/``tilt`` the pose that
-    centres each, ``in_fovea`` whether each is in the fovea of the measured pose now, and
-    ``pan_rate``/``tilt_rate`` how fast each target pose moved since the previous view
-    (rad/s; zero for static or new points), for policies that aim moving points ahead.
+    its round-numbering, ``xyz`` robot-frame positions, ``pan``/``tilt`` the pose to look
+    at for each (:func:`attention.sight.sight`: the in-limits pose nearest the one that
+    centres it), ``centre_pan``/``centre_tilt`` the pose that centres each (outside the
+    limits for a point seen off-centre; default: ``pan``/``tilt``), ``in_fovea`` whether
+    each is in the fovea of the measured pose now, and ``pan_rate``/``tilt_rate`` how fast
+    each target pose moved since the previous view (rad/s; zero for static or new points),
+    for policies that aim moving points ahead.
     """
 
     ids: tuple[str, ...]
@@ -48,12 +51,18 @@ class PointView:
     in_fovea: np.ndarray
     pan_rate: np.ndarray | None = None
     tilt_rate: np.ndarray | None = None
+    centre_pan: np.ndarray | None = None
+    centre_tilt: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.ids)
         for name in ("pan_rate", "tilt_rate"):
             if getattr(self, name) is None:
                 object.__setattr__(self, name, np.zeros(n))
+        if self.centre_pan is None:
+            object.__setattr__(self, "centre_pan", self.pan)
+        if self.centre_tilt is None:
+            object.__setattr__(self, "centre_tilt", self.tilt)
 
     def __len__(self) -> int:
         return len(self.ids)

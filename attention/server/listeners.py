@@ -1,7 +1,7 @@
 """The hooks through which metrics, logs and tests follow the attention server.
 
 :class:`ServerListener` names every event (points added and removed, samples, fixations,
-attend events, unreachable points, watchdog reports, faults); :func:`emit` is the one way
+attend events, points going out of reach and back, watchdog reports, faults); :func:`emit` is the one way
 the server calls them, on the server's thread. The server's ``listeners`` list is the
 registry: a listener appended mid-run hears the next event.
 """
@@ -26,6 +26,8 @@ class ServerListener:
     def on_sample(self, t: float, state: Any, ids: Sequence[str], xyz: np.ndarray) -> None: ...
     def on_attend(self, ids: Sequence[str], t: float, how: str) -> None: ...
     def on_unreachable(self, pid: str, reason: str, t: float) -> None: ...
+    def on_reachable(self, pid: str, t: float) -> None:
+        """A point reported unreachable is in reach again (it joins the current round)."""
     def on_fixation(self, decision: Decision, t: float) -> None: ...
     def on_watchdog(self, goal: tuple[float, float], state: Any, t: float) -> None: ...
     def on_fault(self, kind: str, info: dict, t: float) -> None:

@@ -1,7 +1,8 @@
 """Which of the server's points are out of reach, why, and the round they rejoin.
 
 :class:`Reach` keeps the points unreachable at the latest view with their reasons (the
-kinematics: outside the joint limits, no transform; or blocked after an overload), every
+sight: no pose within the joint limits holds it, no transform; or blocked after an
+overload), every
 point that ever was, and the overload blocks with their cool-downs. Its round rules keep
 the paper's fairness: a new point joins the current round (the minimum epoch of the
 points not known to be unreachable), and a point that comes back into reach is lifted to
@@ -17,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ..kinematics import REASONS
+from ..sight import SIGHT_REASONS
 from .store import PointStore
 
 __all__ = ["BLOCKED", "Reach"]
@@ -41,8 +42,9 @@ class Reach:
         self._blocks: list[tuple[float, frozenset[str], str | None, float, float]] = []
 
     def update(self, t: float, reason: np.ndarray, aim: Any) -> np.ndarray:
-        """The reachable rows at ``t``, given each row's kinematic reason code (0: in
-        reach) and its ``aim``; records and reports the changes and lifts the points
+        """The reachable rows at ``t``, given each row's reason code (0: in reach; see
+        :data:`attention.sight.SIGHT_REASONS`) and its ``aim`` (an
+        :class:`attention.sight.Sight`: where the head would look); records and reports the changes and lifts the points
         that came back into reach to the current round."""
         reachable = reason == 0
         ids = self.store.ids
@@ -50,7 +52,7 @@ class Reach:
         now_out: dict[str, str] = {}
         for i in np.flatnonzero(~reachable):
             pid = ids[i]
-            why = REASONS[int(reason[i])]
+            why = SIGHT_REASONS[int(reason[i])]
             now_out[pid] = why
             if before.get(pid) != why:
                 self.ever_unreachable.setdefault(pid, why)
@@ -68,6 +70,8 @@ class Reach:
         # the minimum of the points that stayed reachable.
         back = [i for i, pid in ((self.store.index(p), p) for p in before)
                 if i is not None and pid not in now_out]
+        for row in back:
+            self._emit("on_reachable", ids[row], t)
         if back:
             stayed = reachable.copy()
             stayed[back] = False

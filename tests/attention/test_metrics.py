@@ -96,3 +96,27 @@ def test_samples_must_not_go_back():
     m.sample(1.0, 0, 0, 0, 0, (), np.zeros((0, 3)))
     with pytest.raises(ValueError):
         m.sample(0.5, 0, 0, 0, 0, (), np.zeros((0, 3)))
+
+
+def test_an_unreachable_point_never_holds_an_epoch_open():
+    m = Metrics(HEAD)
+    m.add_points(IDS, 0.0)
+    m.unreachable("a.x.1", "no pose within the pan limits holds it in the fovea", 0.5)
+    m.attend(["a.x.0"], 1.0)                      # the only reachable point: epoch 1 done
+    m.attend(["a.x.0"], 2.0)                      # epoch 2 done
+    m.reachable("a.x.1", 2.5)                     # back: epoch 3 waits for it
+    m.attend(["a.x.0"], 3.0)
+    m.attend(["a.x.1"], 4.0)
+    r = m.report(5.0, points_ever_unreachable={"a.x.1": "ignored (first reason kept)"})
+    assert r.epoch_times_s == [1.0, 1.0, 2.0]
+    assert r.unreachable == ["a.x.1"]
+    assert r.unreachable_reasons == {
+        "a.x.1": "no pose within the pan limits holds it in the fovea"}
+
+
+def test_a_scene_of_unreachable_points_completes_no_epoch():
+    m = Metrics(HEAD)
+    m.add_points(IDS, 0.0)
+    m.unreachable("a.x.0", "too close to the head", 0.0)
+    m.unreachable("a.x.1", "too close to the head", 0.0)
+    assert m.report(3.0).epoch_times_s == []
