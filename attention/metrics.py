@@ -71,6 +71,14 @@ class Report:
         d = {k: v for k, v in self.__dict__.items() if k != "timeline"}
         return d
 
+    @property
+    def in_reach_max_s(self) -> float:
+        """The longest unattended (seen) interval of the points never out of reach: what a
+        schedule can be judged by (a point no pose holds is unattended all along)."""
+        out = set(self.unreachable)
+        return max((v for pid, v in self.per_point_max_s.items() if pid not in out),
+                   default=0.0)
+
 
 class Metrics:
     """Online accumulator; see the module docstring for the definitions.

@@ -80,6 +80,7 @@ class RunResult:
             "attended": r.attended,
             "unattended_s": stats(r.unattended_s),
             "unattended_observed_s": stats(r.unattended_observed_s),
+            "unattended_in_reach_max_s": r.in_reach_max_s,
             "epoch_times_s": r.epoch_times_s,
             "epoch_rotation_rad": [e["rotation"] for e in r.epochs],
             "fovea_fraction": r.fovea_fraction,

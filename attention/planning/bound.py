@@ -80,7 +80,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .fixations import _masks, clique_candidates, components
+from .candidates import components
+from .fixations import _masks, clique_candidates
 from .fovea import as_limits, boxes_overlap, pose_boxes
 from .setcover import SearchState, solve_set_cover
 from .tour import held_karp, held_karp_path
@@ -225,7 +226,7 @@ def _greedy_independent(compat: np.ndarray, order) -> list[int]:
 
 def _cover_lower_bound(lo, hi, node_budget: int) -> int:
     total = 0
-    for comp in components(boxes_overlap(lo, hi)):
+    for comp in components(lo, hi):
         member, _ = clique_candidates(lo[comp], hi[comp])
         res = solve_set_cover(_masks(member), len(comp), node_budget=node_budget)
         total += res.lower

@@ -2,7 +2,10 @@
 
 Conventions: a point is described by its *target pose*, the (pan, tilt) that puts it on
 the optical axis (``targets``, an (n, 2) array); ``covers(poses (m, 2), idx (n',)) -> (m,
-n') bool`` says whether the fovea at each pose holds each point. The *region* of a point
+n') bool`` says whether the fovea at each pose holds each point. A covers may also offer
+``covers.slack(poses, idx)`` (same shape, float: how far inside the fovea, >= 0 exactly
+where it holds; the planner then searches poses by it) and ``covers.pairs(poses, idx)``
+(pose i against point idx[i] only, for probing regions in O(m)). The *region* of a point
 is the set of poses that hold it; planning and the bound need only an axis-aligned box
 that CONTAINS it (centre the target, half-extents ``extents[i]``, clipped to the limits).
 The rule: candidates from boxes are always verified with ``covers``, and the bound is
@@ -23,8 +26,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["Covers", "BoxFovea", "JointLimits", "as_limits", "clamp_to_limits", "pose_boxes",
-           "boxes_overlap", "probe_extents", "box_covers"]
+__all__ = ["Covers", "BoxCovers", "BoxFovea", "JointLimits", "as_limits", "clamp_to_limits",
+           "pose_boxes", "boxes_overlap", "probe_extents", "box_covers", "held_pairs"]
 
 # covers(poses (m, 2), idx) -> (m, len(idx)) bool; idx: point indices, an array or a list.
 Covers = Callable[[np.ndarray, Any], np.ndarray]
@@ -98,13 +101,10 @@ class BoxFovea:
         return np.all(d <= e[None, :, :] + _TOL, axis=2)
 
     def bind(self, targets) -> Covers:
-        """A `covers(poses, idx)` callable over a fixed target array."""
+        """A `covers(poses, idx)` over a fixed target array, with ``slack`` and ``pairs``."""
         t = np.asarray(targets, dtype=float).reshape(-1, 2).copy()
-
-        def covers(poses, idx):
-            return self.covers_targets(poses, t[np.asarray(idx, dtype=int)])
-
-        return covers
+        e = self.half_extents(t)
+        return box_covers(t - e, t + e)
 
 
 def pose_boxes(targets, extents, limits):
@@ -129,48 +129,102 @@ def boxes_overlap(lo, hi, lo2=None, hi2=None) -> np.ndarray:
                   & (lo2[None, :, :] <= hi[:, None, :] + _TOL), axis=2)
 
 
-def box_covers(lo, hi) -> Covers:
-    """`covers` of the boxes themselves (used by the bound, and as a fallback model)."""
-    lo = np.asarray(lo, dtype=float)
-    hi = np.asarray(hi, dtype=float)
+class BoxCovers:
+    """`covers` of axis-parallel boxes (the bound's model, and a fallback): pose p holds
+    point i when lo[i] <= p <= hi[i]; its slack is the distance to the box's nearest side."""
 
-    def covers(poses, idx):
+    def __init__(self, lo, hi) -> None:
+        self.lo = np.asarray(lo, dtype=float).reshape(-1, 2)
+        self.hi = np.asarray(hi, dtype=float).reshape(-1, 2)
+
+    def slack(self, poses, idx) -> np.ndarray:
+        p = np.asarray(poses, dtype=float).reshape(-1, 2)[:, None, :]
+        i = np.asarray(idx, dtype=int)
+        return np.minimum(p - self.lo[i][None], self.hi[i][None] - p).min(axis=2) + _TOL
+
+    def __call__(self, poses, idx) -> np.ndarray:
+        return self.slack(poses, idx) >= 0
+
+    def pairs(self, poses, idx) -> np.ndarray:
         p = np.asarray(poses, dtype=float).reshape(-1, 2)
         i = np.asarray(idx, dtype=int)
-        return np.all((p[:, None, :] >= lo[i][None] - _TOL)
-                      & (p[:, None, :] <= hi[i][None] + _TOL), axis=2)
-
-    return covers
+        return np.minimum(p - self.lo[i], self.hi[i] - p).min(axis=1) + _TOL >= 0
 
 
-def probe_extents(covers: Covers, targets, *, rays: int = 16, max_extent: float = math.pi / 2,
-                  margin: float = 1.15, iterations: int = 24,
+def box_covers(lo, hi) -> Covers:
+    """`covers` of the boxes themselves (used by the bound, and as a fallback model)."""
+    return BoxCovers(lo, hi)
+
+
+def held_pairs(covers: Covers, poses, idx) -> np.ndarray:
+    """(m,) bool: pose i holds point idx[i] (``covers.pairs`` when it has one, else the
+    diagonal of blocks of the full matrix)."""
+    pairs = getattr(covers, "pairs", None)
+    idx = np.asarray(idx, dtype=int)
+    if pairs is not None:
+        return np.asarray(pairs(poses, idx), dtype=bool)
+    poses = np.asarray(poses, dtype=float).reshape(-1, 2)
+    out = np.zeros(len(idx), dtype=bool)
+    for start in range(0, len(idx), 256):     # bounded blocks: never an (m, m) matrix
+        sl = slice(start, start + 256)
+        out[sl] = np.diagonal(np.asarray(covers(poses[sl], idx[sl]), dtype=bool))
+    return out
+
+
+def probe_extents(covers: Covers, targets, *, rays: int = 32, max_extent: float = math.pi / 2,
+                  margin: float = 1.02, iterations: int = 26,
                   idx: Sequence[int] | None = None) -> np.ndarray:
     """Estimate region half-extents of a black-box `covers` by bisection along rays.
 
     For each point and each of `rays` directions around its target pose, find how far the
-    head can move before the point leaves the fovea; the extents are `margin` times the
-    largest pan and tilt offsets found. This is exact only for regions that are star-shaped
-    around the target and whose extreme pan/tilt lies near a probed ray; `margin` absorbs the
-    rest. The lower bound is only as sound as these extents: prefer exact ones (BoxFovea, or
-    the camera model's own) when the caller has them. One `covers` call per bisection step.
+    head can move before the point leaves the fovea; then the extreme ray of each axis is
+    refined by a golden-section search over the ray angle between its neighbours, and the
+    extents are `margin` times the largest pan and tilt offsets found (plus 1e-4 rad). This
+    is exact for regions that are star-shaped around the target with one extreme per side
+    (the camera's are); `margin` absorbs the rest. The lower bound is only as sound as these
+    extents: prefer exact ones (BoxFovea's) when the caller has them. Pose-point pairs only
+    (``covers.pairs`` when it has one): O(n rays) per bisection step.
     """
     t = np.asarray(targets, dtype=float).reshape(-1, 2)
     sel = np.arange(len(t)) if idx is None else np.asarray(idx, dtype=int)
     n = len(sel)
     if n == 0:
         return np.zeros((0, 2))
-    ang = np.linspace(0.0, 2 * math.pi, rays, endpoint=False)
-    u = np.column_stack([np.cos(ang), np.sin(ang)])            # (K, 2)
-    lo = np.zeros((n, rays))
-    hi = np.full((n, rays), max_extent)
-    owner = np.repeat(np.arange(n), rays)                       # pose row -> local point
-    for _ in range(iterations):
-        mid = 0.5 * (lo + hi)
-        poses = t[sel][:, None, :] + mid[:, :, None] * u[None, :, :]
-        held = np.asarray(covers(poses.reshape(-1, 2), sel), dtype=bool)
-        ok = held[np.arange(n * rays), owner].reshape(n, rays)
-        lo = np.where(ok, mid, lo)
-        hi = np.where(ok, hi, mid)
-    reach = hi[:, :, None] * np.abs(u)[None, :, :]              # outer end of the bracket
-    return margin * reach.max(axis=1)
+    centre = t[sel]
+
+    def reach(angles: np.ndarray) -> np.ndarray:
+        """(n, k) bracket ends: how far along each ray (angle per point) the point is held."""
+        k = angles.shape[1]
+        u = np.stack([np.cos(angles), np.sin(angles)], axis=-1)          # (n, k, 2)
+        lo = np.zeros((n, k))
+        hi = np.full((n, k), max_extent)
+        owner = np.repeat(sel, k)
+        for _ in range(iterations):
+            mid = 0.5 * (lo + hi)
+            poses = centre[:, None, :] + mid[:, :, None] * u
+            ok = held_pairs(covers, poses.reshape(-1, 2), owner).reshape(n, k)
+            lo = np.where(ok, mid, lo)
+            hi = np.where(ok, hi, mid)
+        return hi
+
+    ang = np.broadcast_to(np.linspace(0.0, 2 * math.pi, rays, endpoint=False), (n, rays))
+    r = reach(ang)
+    out = np.zeros((n, 2))
+    step = 2 * math.pi / rays
+    for axis, trig in ((0, np.cos), (1, np.sin)):
+        for sign in (1.0, -1.0):
+            extent = sign * r * trig(ang)
+            j = np.argmax(extent, axis=1)
+            # Golden section over the angle in [a_j - step, a_j + step] for this side.
+            a = ang[np.arange(n), j] - step
+            b = ang[np.arange(n), j] + step
+            best = extent[np.arange(n), j]
+            for _ in range(10):
+                x = np.column_stack([b - 0.618 * (b - a), a + 0.618 * (b - a)])
+                f = sign * reach(x) * trig(x)
+                best = np.maximum(best, f.max(axis=1))
+                left = f[:, 0] >= f[:, 1]
+                b = np.where(left, x[:, 1], b)
+                a = np.where(left, a, x[:, 0])
+            out[:, axis] = np.maximum(out[:, axis], best)
+    return margin * out + 1e-4

@@ -35,7 +35,15 @@ from .repair import (
     try_dissolve,
 )
 from .slide import slide_poses
-from .tour import cheapest_insertion, direction_vote, improve, legs, orient_like, solve_tour
+from .tour import (
+    cheapest_insertion,
+    cycle_cost,
+    direction_vote,
+    improve,
+    legs,
+    orient_like,
+    solve_tour,
+)
 
 __all__ = ["CoveragePlanner", "Fixation", "Plan", "Target"]
 
@@ -51,11 +59,14 @@ class CoveragePlanner:
     time when aiming at moving points (e.g. dwell / 2 to centre them mid-dwell); slack: how
     far (0..1 of the free half-width) a fixation may slide off the centre of its points'
     common box towards its tour neighbours (`slide.py`): 0 keeps every point as central as
-    possible, larger values trade that margin for shorter moves."""
+    possible, larger values trade that margin for shorter moves; alternatives: how many
+    other covers (of the minimum size and one more) a full build tours before keeping the
+    one with the shortest cycle."""
 
     def __init__(self, metric, dwell: float = 1.0, *, fovea=None, limits=None,
                  exact_tour: int = 9, improve_moves: int = 8, node_budget: int = 4000,
-                 lead_s: float = 0.0, pose_tol: float = 1e-9, slack: float = 0.0) -> None:
+                 lead_s: float = 0.0, pose_tol: float = 1e-9, slack: float = 0.0,
+                 alternatives: int = 12) -> None:
         if not dwell >= 0:
             raise ValueError("dwell must be >= 0")
         self.metric = metric
@@ -70,6 +81,8 @@ class CoveragePlanner:
         if not 0.0 <= slack <= 1.0:
             raise ValueError("slack must be in [0, 1]")
         self.slack = float(slack)
+        self.alternatives = int(alternatives)
+        self.optimal = True            # the latest build's cover was proven minimum
         self._ids: list[str] = []
         self._index: dict[str, int] = {}
         self._targets = np.zeros((0, 2))
@@ -150,6 +163,12 @@ class CoveragePlanner:
     def plan(self) -> Plan | None:
         return self._plan
 
+    def common_box(self, point_ids: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi): the common box of these points' pose boxes (where a fixation holding
+        them all may sit), from the latest update."""
+        rows = [self._index[pid] for pid in point_ids]
+        return self._lo[rows].max(axis=0), self._hi[rows].min(axis=0)
+
     @property
     def _cov(self) -> Covers:
         assert self._covers is not None, "update() sets the covers before anything plans"
@@ -163,20 +182,22 @@ class CoveragePlanner:
     def _rebuild(self) -> None:
         old_tour, old_fixes, old_last = self._tour, self._fixes, self._cursor.last
         fs = plan_fixations(self._targets, self._cov, self._extents, self.limits,
-                            node_budget=self.node_budget)
+                            node_budget=self.node_budget, alternatives=self.alternatives)
         self._unreachable = {self._ids[i] for i in fs.unreachable}
-        fixes = {}
-        for pose, mem in zip(fs.poses, fs.members):
-            fixes[self._new_key()] = Fix(np.array(pose, dtype=float), [int(i) for i in mem])
-        keys = list(fixes)
-        order = [keys[i] for i in solve_tour(self._mm(fs.poses, fs.poses),
-                                             exact_limit=self.exact_tour)] if keys else []
+        self.optimal = fs.optimal
+        # Cover and tour together: every cover offered is toured (and slid), the one with
+        # the shortest cycle - legs plus a dwell per fixation - is kept.
+        best: tuple[float, dict[int, Fix], list[int]] | None = None
+        for option in (fs, *fs.alternatives):
+            fixes, order = self._toured(option)
+            P = np.array([fixes[k].pose for k in order]).reshape(-1, 2)
+            cost = (cycle_cost(self._mm(P, P), np.arange(len(order))) if len(order) > 1
+                    else 0.0) + len(order) * self.dwell
+            if best is None or cost < best[0] - 1e-9:
+                best = (cost, fixes, order)
+        assert best is not None
+        _, fixes, order = best
         self._fixes, self._tour = fixes, order
-        if self.slack > 0 and len(order) > 1:
-            self._slide(passes=3)
-            P = self._tour_poses()
-            t = improve(self._mm(P, P), np.arange(len(order)))
-            self._tour = order = [order[i] for i in t]
         self._cursor.keep_only(self._ids)
         if not old_tour or not order:
             self._cursor.last = None
@@ -202,6 +223,24 @@ class CoveragePlanner:
             if max(score) > 0:
                 self._cursor.last = order[int(np.argmax(score))]
         self._plan = self._make_plan(rebuilt=True)
+
+    def _toured(self, fs) -> tuple[dict[int, Fix], list[int]]:
+        """Fixations of one cover with their tour (slid towards their neighbours)."""
+        fixes = {}
+        for pose, mem in zip(fs.poses, fs.members):
+            fixes[self._new_key()] = Fix(np.array(pose, dtype=float), [int(i) for i in mem])
+        keys = list(fixes)
+        order = [keys[i] for i in solve_tour(self._mm(fs.poses, fs.poses),
+                                             exact_limit=self.exact_tour)] if keys else []
+        if self.slack > 0 and len(order) > 1:
+            saved = self._fixes, self._tour
+            self._fixes, self._tour = fixes, order
+            self._slide(passes=3)
+            P = self._tour_poses()
+            t = improve(self._mm(P, P), np.arange(len(order)))
+            order = [order[i] for i in t]
+            self._fixes, self._tour = saved
+        return fixes, order
 
     def _repair(self, removed: set, added: list[str], moved: set) -> None:
         idx = self._index

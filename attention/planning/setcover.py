@@ -5,7 +5,8 @@ depth-first branch and bound seeded with that cover and stopped by a node budget
 the swaps again if it was stopped. It prunes with :func:`packing_lower_bound`: elements no
 candidate set holds two of need one set each; picking the element with the fewest
 co-coverable ones first makes the packing larger and the bound stronger. It knows no
-poses: ``fixations`` turns candidate poses into sets.
+poses: ``fixations`` turns candidate poses into sets. :func:`enumerate_covers` lists the
+irredundant covers up to a size, for choosing a cover together with its tour.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 __all__ = ["solve_set_cover", "packing_lower_bound", "greedy_cover", "swap_two_for_one",
-           "CoverResult"]
+           "enumerate_covers", "CoverResult"]
 
 
 class CoverResult(NamedTuple):
@@ -193,3 +194,59 @@ def solve_set_cover(sets: Sequence[int], universe: int, *, node_budget: int = 20
     if state.aborted:
         return CoverResult(swap_two_for_one(sets, best, target), False, root_lb)
     return CoverResult(best, True, len(best))
+
+
+def enumerate_covers(sets: Sequence[int], universe: int, *, size: int, extra: int = 1,
+                     limit: int = 32, node_budget: int = 20000) -> list[list[int]]:
+    """Irredundant covers of {0..universe-1} with at most ``size + extra`` sets, each once
+    (sorted by size; at most ``limit``). ``size`` is the minimum (or the best known) cover
+    size. Branches on the lowest uncovered element; a sibling's holder is forbidden in the
+    later branches, so no cover is found twice. Stops at ``node_budget`` nodes."""
+    target = (1 << universe) - 1
+    if universe == 0:
+        return [[]]
+    top = size + extra
+    co = _co_cover(sets, universe)
+    holders: list[list[int]] = [[] for _ in range(universe)]
+    for i in sorted(range(len(sets)), key=lambda i: -sets[i].bit_count()):
+        for e in _bits(sets[i]):
+            holders[e].append(i)
+    found: list[list[int]] = []
+    state = SearchState([], 0, False)
+
+    def irredundant(chosen: list[int]) -> bool:
+        for a in chosen:
+            rest = 0
+            for b in chosen:
+                if b != a:
+                    rest |= sets[b]
+            if target & ~rest == 0:
+                return False
+        return True
+
+    def search(uncovered: int, chosen: list[int], forbidden: set[int]) -> None:
+        if state.aborted:
+            return
+        state.nodes += 1
+        if state.nodes > node_budget:
+            state.aborted = True
+            return
+        if not uncovered:
+            if irredundant(chosen):
+                found.append(sorted(chosen))
+            return
+        if len(chosen) + packing_lower_bound(uncovered, co) > top:
+            return
+        e = (uncovered & -uncovered).bit_length() - 1
+        banned = set(forbidden)
+        for h in holders[e]:
+            if h in banned:
+                continue
+            chosen.append(h)
+            search(uncovered & ~sets[h], chosen, banned)
+            chosen.pop()
+            banned.add(h)
+
+    search(target, [], set())
+    found.sort(key=len)
+    return found[:limit]

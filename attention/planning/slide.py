@@ -6,8 +6,11 @@ towards its tour neighbours shortens the legs. :func:`slide_poses` moves each po
 ``slack`` (0..1) of the box's half-width from the centre, by coordinate descent over the
 tour: for a fixation between a and b it minimises d(a, p) + d(p, b) over a small grid per
 axis (the interval's ends and centre, a's, b's and their midpoint's coordinates clamped
-into it) - each axis time is concave in distance, so the best lies on that grid. A move
-is taken only if it strictly improves, and every slid pose is verified with ``covers``.
+into it) - each axis time is concave in distance, so the best lies on that grid. The
+common box is only a box around the poses that hold every member: when the best grid
+pose does not hold them all (``covers`` decides), the pose moves towards it as far as it
+still does (a bisection on the segment: the search ends near the regions' edges, where
+overlapping regions leave their poses). A move is taken only if it strictly improves.
 """
 
 from __future__ import annotations
@@ -48,10 +51,32 @@ def slide_poses(poses: np.ndarray, clo: np.ndarray, chi: np.ndarray,
             ends = np.array([a, b]) if k > 2 else a[None]
             cost = metric_matrix(ends, grid).sum(axis=0)
             here = metric_matrix(ends, P[i][None]).sum()
-            j = int(np.argmin(cost))
-            if cost[j] < here - 1e-12 and np.all(covers(grid[j][None], list(members[i]))):
-                P[i] = grid[j]
-                moved = True
+            mem = list(members[i])
+            for j in np.argsort(cost, kind="stable")[:3]:
+                if not cost[j] < here - 1e-12:
+                    break
+                pose = _towards(P[i], grid[j], mem, covers)
+                c = metric_matrix(ends, pose[None]).sum()
+                if c < here - 1e-12:
+                    P[i] = pose
+                    moved = True
+                    break
         if not moved:
             break
     return P
+
+
+def _towards(start: np.ndarray, goal: np.ndarray, members: list[int], covers: Covers,
+             steps: int = 14) -> np.ndarray:
+    """The point nearest ``goal`` on the segment from ``start`` (which holds ``members``)
+    that still holds them all (bisection; ``start`` itself if nothing further does)."""
+    if not members or np.all(covers(goal[None], members)):
+        return goal.copy()
+    lo, hi = 0.0, 1.0
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        if np.all(covers((start + mid * (goal - start))[None], members)):
+            lo = mid
+        else:
+            hi = mid
+    return start + lo * (goal - start)

@@ -39,7 +39,8 @@ class PointView:
     limits for a point seen off-centre; default: ``pan``/``tilt``), ``in_fovea`` whether
     each is in the fovea of the measured pose now, and ``pan_rate``/``tilt_rate`` how fast
     each target pose moved since the previous view (rad/s; zero for static or new points),
-    for policies that aim moving points ahead.
+    for policies that aim moving points ahead; ``arrived`` when each joined the server
+    (None: unknown).
     """
 
     ids: tuple[str, ...]
@@ -53,6 +54,7 @@ class PointView:
     tilt_rate: np.ndarray | None = None
     centre_pan: np.ndarray | None = None
     centre_tilt: np.ndarray | None = None
+    arrived: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.ids)

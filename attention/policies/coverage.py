@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from ..kinematics import HeadModel
-from ..planning import BoxFovea, CoveragePlanner, ProfileMetric
+from ..planning import CoveragePlanner, ProfileMetric
 from ..planning.slide import slide_poses
 from .base import Context, Decision, HeadState, PointView, Policy, register
 
@@ -36,51 +36,29 @@ def head_limits(head: HeadModel) -> tuple[tuple[float, float], tuple[float, floa
     return (tuple(head.pan_limits), tuple(head.tilt_limits))  # type: ignore[return-value]
 
 
-def camera_covers(head: HeadModel, xyz: np.ndarray, margin: float = 0.0):
-    """``covers(poses (m, 2), idx) -> (m, len(idx)) bool`` of the real camera.
+def camera_covers(head: HeadModel, xyz: np.ndarray, margin: float = 0.0) -> Any:
+    """``covers(poses (m, 2), idx) -> (m, len(idx)) bool`` of the real camera: the head's
+    one fovea test (:meth:`HeadModel.fovea_mask`), shrunk by ``margin`` radians on each
+    side, with its ``slack`` and ``pairs`` (:class:`attention.kinematics.CameraCovers`)."""
+    return head.covers(xyz, margin)
 
-    The same test as :meth:`HeadModel.in_fovea` (camera offsets, image-plane tangents),
-    vectorised over poses and points at once, with the fovea shrunk by ``margin`` radians
-    on each side (0: exactly ``in_fovea``; the tests hold the two equal).
-    """
-    xyz = np.asarray(xyz, dtype=float).reshape(-1, 3)
-    th, tv = head.fovea_tangents
-    if margin:
-        th = math.tan(max(math.atan(th) - margin, 1e-6))
-        tv = math.tan(max(math.atan(tv) - margin, 1e-6))
-    p0 = np.asarray(head.pan_axis)
-    t, c = head.tilt_offset, head.camera_offset
 
-    def covers(poses: Any, idx: Any) -> np.ndarray:
-        P = np.asarray(poses, dtype=float).reshape(-1, 2)
-        pts = xyz[np.asarray(idx, dtype=int)]
-        cp, sp = np.cos(P[:, 0])[:, None], np.sin(P[:, 0])[:, None]
-        ct, st = np.cos(P[:, 1])[:, None], np.sin(P[:, 1])[:, None]
-        # Camera centre C = p0 + Rz(pan) (t + Ry(-tilt) c), as HeadModel.camera_position.
-        lx = t[0] + ct * c[0] - st * c[2]
-        ly = t[1] + c[1]
-        lz = t[2] + st * c[0] + ct * c[2]
-        dx = pts[None, :, 0] - (p0[0] + cp * lx - sp * ly)
-        dy = pts[None, :, 1] - (p0[1] + sp * lx + cp * ly)
-        dz = pts[None, :, 2] - (p0[2] + lz)
-        # Camera-frame coordinates v = R^T d with R = Rz(pan) Ry(-tilt).
-        vx = (dx * cp + dy * sp) * ct + dz * st
-        vy = dy * cp - dx * sp
-        vz = dz * ct - (dx * cp + dy * sp) * st
-        with np.errstate(invalid="ignore"):
-            return (vx > 0) & (np.abs(vy) <= th * vx) & (np.abs(vz) <= tv * vx)
-
-    return covers
+#: Samples of a leg at which :func:`longest_wait` looks for points passing the fovea.
+PASS_SAMPLES = 8
 
 
 def longest_wait(plan: Any, cursor: Any, pose: Sequence[float], now: float,
-                 last: Mapping[str, float], metric: Any, loops: int = 2) -> float:
+                 last: Mapping[str, float], metric: Any, loops: int = 2,
+                 seen: Any = None) -> float:
     """The longest wait of the walk from here: simulate ``cursor`` (a copy: it is
     advanced) over ``plan`` from ``pose`` at time ``now``, every visit a move under
     ``metric`` and a dwell that credits every point its fixation holds (as the server's
     dwell does), until every planned point was visited or ``loops`` tours went by; return
     the largest (first visit - ``last[pid]``, default ``now``) over the planned points
-    (``inf`` if one is not reached)."""
+    (``inf`` if one is not reached). With ``seen(poses (m, 2)) -> list of id sets`` a point
+    also counts as visited when a leg passes it through the fovea (the *seen* metric: the
+    head sees what it sweeps past, though only a dwell credits it), legs sampled at
+    :data:`PASS_SAMPLES` points along their straight line in joint space."""
     fixations = plan.fixations
     if not fixations:
         return 0.0
@@ -93,11 +71,21 @@ def longest_wait(plan: Any, cursor: Any, pose: Sequence[float], now: float,
     start = int(np.argmin(here))
     planned = {pid for f in fixations for pid in f.point_ids}
     first: dict[str, float] = {}
+    frac = np.arange(1, PASS_SAMPLES) / PASS_SAMPLES
+    passes: dict[tuple[int | None, int], list[set[str]]] = {}
     t, cur = float(now), None
     for _ in range(loops * len(order) + 1):
         key, _credit = cursor.next(order, lambda k: by_key[k].point_ids, start)
         i = row[key]
-        t += here[i] if cur is None else D[cur, i]
+        leg = here[i] if cur is None else D[cur, i]
+        if seen is not None:
+            if (cur, i) not in passes:
+                a = np.asarray(pose, dtype=float) if cur is None else P[cur]
+                passes[(cur, i)] = seen(a[None] + frac[:, None] * (P[i] - a)[None])
+            for f, ids in zip(frac, passes[(cur, i)]):
+                for pid in ids:
+                    first.setdefault(pid, t + f * leg)
+        t += leg
         for pid in by_key[key].holds:
             first.setdefault(pid, t)
         t += plan.dwell_s
@@ -111,22 +99,26 @@ def longest_wait(plan: Any, cursor: Any, pose: Sequence[float], now: float,
 @register
 class CoveragePolicy(Policy):
     """See the module docstring. Options: ``margin`` (rad, the fovea shrink the planner
-    plans with), ``slack`` (0..1, how far a fixation may slide off its points' common
-    centre when it is aimed at, see "Sliding"), ``exact_tour`` and
-    ``improve_moves`` (the planner's), ``lead`` (seconds of prediction added to the move
-    time when aiming at moving points; ``None``: half the dwell), ``join`` (``"best"``,
-    ``"current"`` or ``"next"``: which cycle points that arrive mid-cycle join)."""
+    plans with; ``None``: one encoder step, the head's ``fovea_margin``), ``slack`` (0..1,
+    how far a fixation may slide off its points' most central pose towards its neighbours:
+    in the planner's tour, and when it is aimed at, towards the measured head),
+    ``exact_tour``, ``improve_moves`` and ``alternatives`` (the planner's), ``lead``
+    (seconds of prediction added to the move time when aiming at moving points; ``None``:
+    half the dwell), ``join`` (``"best"``, ``"current"`` or ``"next"``: which cycle points
+    that arrive mid-cycle join)."""
 
     name = "coverage"
 
-    def __init__(self, margin: float = 0.002, slack: float = 0.7, exact_tour: int = 9,
-                 improve_moves: int = 8, lead: float | None = None, join: str = "best"):
-        if not margin >= 0:
+    def __init__(self, margin: float | None = None, slack: float = 1.0, exact_tour: int = 9,
+                 improve_moves: int = 8, lead: float | None = None, join: str = "best",
+                 alternatives: int = 12):
+        if margin is not None and not margin >= 0:
             raise ValueError(f"margin must be >= 0 rad, got {margin!r}")
         if join not in ("best", "current", "next"):
             raise ValueError(f"join must be 'best', 'current' or 'next', got {join!r}")
         self.join = join
-        self.margin = float(margin)
+        self.margin = None if margin is None else float(margin)
+        self.alternatives = int(alternatives)
         self.slack = float(slack)
         self.exact_tour = int(exact_tour)
         self.improve_moves = int(improve_moves)
@@ -143,17 +135,17 @@ class CoveragePolicy(Policy):
 
     # -- the planner ----------------------------------------------------------------
 
+    def _margin(self, ctx: Context) -> float:
+        return ctx.head.fovea_margin if self.margin is None else self.margin
+
     def _planner(self, ctx: Context) -> CoveragePlanner:
         key = (id(ctx.head), id(ctx.move_time), ctx.dwell)
         if self.planner is None or self._built_for != key:
-            head = ctx.head
-            half_pan, half_tilt = head.fovea_half_angles
             self.planner = CoveragePlanner(
                 ProfileMetric.from_model(ctx.move_time), ctx.dwell,
-                fovea=BoxFovea(max(half_pan - self.margin, 1e-3),
-                               max(half_tilt - self.margin, 1e-3)),
-                limits=head_limits(head), exact_tour=self.exact_tour,
-                improve_moves=self.improve_moves, slack=0.0,   # we slide at aim time
+                limits=ctx.head.aim_limits, exact_tour=self.exact_tour,
+                improve_moves=self.improve_moves, slack=1.0 if self.slack > 0 else 0.0,
+                alternatives=self.alternatives,
                 lead_s=0.5 * ctx.dwell if self.lead is None else float(self.lead))
             self._built_for = key
         return self.planner
@@ -178,16 +170,19 @@ class CoveragePolicy(Policy):
             if pid in last:
                 last[pid] = now   # the server credits at the end of the dwell: now
         self._credited = []
-        added = [pid for pid in view.ids if pid not in last]
+        new = [i for i, pid in enumerate(view.ids) if pid not in last]
+        added = [view.ids[i] for i in new]
         if len(last) + len(added) != len(view.ids):
             keep = set(view.ids)
             self._last = last = {pid: t for pid, t in last.items() if pid in keep}
-        for pid in added:
-            last[pid] = now
+        # A newcomer has waited since it joined the server, not since this selection.
+        for i in new:
+            last[view.ids[i]] = (min(now, float(view.arrived[i])) if view.arrived is not None
+                                 else now)
         return added
 
     def _place_arrivals(self, planner: CoveragePlanner, added: list[str], state: HeadState,
-                        ctx: Context) -> None:
+                        view: PointView, ctx: Context) -> None:
         """Which cycle the points that arrived mid-cycle join (see the module docstring)."""
         if self.join == "current":
             return
@@ -195,10 +190,18 @@ class CoveragePolicy(Policy):
             # The planner's cursor is read, never changed: both walks run on copies.
             cursor = planner._cursor
             pose, plan, metric = (state.pan, state.tilt), planner.plan, planner.metric
-            now = longest_wait(plan, copy.deepcopy(cursor), pose, ctx.now, self._last, metric)
+            covers = camera_covers(ctx.head, view.xyz)      # what the metrics count as seen
+            every = np.arange(len(view.ids))
+
+            def seen(poses: np.ndarray) -> list[set[str]]:
+                held = np.asarray(covers(poses, every), dtype=bool)
+                return [{view.ids[j] for j in np.flatnonzero(h)} for h in held]
+
+            now = longest_wait(plan, copy.deepcopy(cursor), pose, ctx.now, self._last, metric,
+                               seen=seen)
             later = copy.deepcopy(cursor)
             later.mark(added)
-            nxt = longest_wait(plan, later, pose, ctx.now, self._last, metric)
+            nxt = longest_wait(plan, later, pose, ctx.now, self._last, metric, seen=seen)
             if not nxt < now - 1e-9:
                 return
         planner.mark_attended(added)
@@ -208,14 +211,16 @@ class CoveragePolicy(Policy):
         planner = self._planner(ctx)
         first = planner.plan is None
         added = self._stamp(view, ctx.now)
-        targets = np.column_stack([view.pan, view.tilt])
+        assert view.centre_pan is not None and view.centre_tilt is not None
+        # The regions are centred on the centring poses, also those past a limit.
+        targets = np.column_stack([view.centre_pan, view.centre_tilt])
         velocities = self._velocities(view, ctx)
-        covers = camera_covers(ctx.head, view.xyz, self.margin)
+        covers = camera_covers(ctx.head, view.xyz, self._margin(ctx))
         plan = planner.update(view.ids, targets, velocities=velocities, covers=covers)
         if plan.unreachable:
             logger.debug("no fixation holds %s", ", ".join(plan.unreachable))
         if added and not first:
-            self._place_arrivals(planner, added, state, ctx)
+            self._place_arrivals(planner, added, state, view, ctx)
         target = planner.next_fixation((state.pan, state.tilt))
         self.last_target = target
         if target is None:
@@ -241,10 +246,7 @@ class CoveragePolicy(Policy):
         nxt = np.asarray(plan.fixations[(order.index(target.fixation.key) + 1) % len(order)].pose)
         row = {pid: i for i, pid in enumerate(view.ids)}
         members = [row[pid] for pid in target.fixation.point_ids]
-        ext = planner.fovea.half_extents(targets[members])
-        (plo, phi), (tlo, thi) = head_limits(ctx.head)
-        lo = np.maximum(targets[members] - ext, (plo, tlo)).max(axis=0)
-        hi = np.minimum(targets[members] + ext, (phi, thi)).min(axis=0)
+        lo, hi = planner.common_box(target.fixation.point_ids)
         here = np.array([state.pan, state.tilt])
         # A chain here -> target -> next in which only the target may move (the ends get
         # boxes of zero size), one pass of the planner's own coordinate descent.

@@ -45,7 +45,7 @@ class PointIntake:
         if threading.get_ident() != self._owner:
             self._inbox.append(("add", list(points)))
             return
-        new, _ = self.store.add(points, self.reach.join_epoch())
+        new, _ = self.store.add(points, self.reach.join_epoch(), self.clock.now())
         if new:
             self._added.extend(new)
             self._emit("on_points_added", new, self.clock.now())

@@ -1,7 +1,7 @@
 """The attention server's points and their epochs, kept as numpy columns.
 
 :class:`PointStore` holds the points by id in arrival order with their epochs, arrival
-numbers and the per-frame row groups the server resolves through the graph. Columns are
+numbers, arrival times and the per-frame row groups the server resolves through the graph. Columns are
 rebuilt only when the set changes (``version`` counts the changes); between rebuilds the
 epoch column is authoritative, so crediting is an array write. A new point joins the
 round it is given; a point sent again (same id) keeps its epoch and arrival number and
@@ -24,6 +24,7 @@ class PointStore:
         self._points: dict[str, AttentionPoint] = {}
         self._seq: dict[str, int] = {}
         self._epoch: dict[str, int] = {}
+        self._arrived: dict[str, float] = {}     # id -> when it was first added
         self._next_seq = 0
         self.version = 0
         self._built = -1
@@ -32,14 +33,16 @@ class PointStore:
         self._local = np.zeros((0, 3))
         self._seq_col = np.zeros(0, dtype=np.int64)
         self._epoch_col = np.zeros(0, dtype=np.int64)
+        self._arrived_col = np.zeros(0)
         self._groups: list[tuple[str, np.ndarray]] = []
         self._frames: tuple[str, ...] = ()
         self._frame_index = np.zeros(0, dtype=np.intp)
 
     # -- changes ----------------------------------------------------------------
 
-    def add(self, points: Iterable[AttentionPoint], join_epoch: int) -> tuple[list[str], list[str]]:
-        """Add or replace points; returns (new ids, replaced ids)."""
+    def add(self, points: Iterable[AttentionPoint], join_epoch: int,
+            now: float = 0.0) -> tuple[list[str], list[str]]:
+        """Add or replace points (new ones arrive at ``now``); returns (new ids, replaced ids)."""
         self._sync_epochs()
         new, replaced = [], []
         for p in points:
@@ -50,6 +53,7 @@ class PointStore:
                 self._seq[p.id] = self._next_seq
                 self._next_seq += 1
                 self._epoch[p.id] = int(join_epoch)
+                self._arrived[p.id] = float(now)
             self._points[p.id] = p
         if new or replaced:
             self.version += 1
@@ -60,7 +64,7 @@ class PointStore:
         self._sync_epochs()
         gone = [pid for pid, p in self._points.items() if selector_matches(p, type, instance)]
         for pid in gone:
-            del self._points[pid], self._seq[pid], self._epoch[pid]
+            del self._points[pid], self._seq[pid], self._epoch[pid], self._arrived[pid]
         if gone:
             self.version += 1
         return gone
@@ -101,6 +105,7 @@ class PointStore:
         self._local = np.array([p.xyz for p in pts], dtype=float).reshape(-1, 3)
         self._seq_col = np.array([self._seq[pid] for pid in ids], dtype=np.int64)
         self._epoch_col = np.array([self._epoch[pid] for pid in ids], dtype=np.int64)
+        self._arrived_col = np.array([self._arrived[pid] for pid in ids], dtype=float)
         groups: dict[str, list[int]] = {}
         for i, p in enumerate(pts):
             groups.setdefault(p.frame, []).append(i)
@@ -124,6 +129,12 @@ class PointStore:
     def seq(self) -> np.ndarray:
         self._build()
         return self._seq_col
+
+    @property
+    def arrived(self) -> np.ndarray:
+        """When each point was first added (the clock's time)."""
+        self._build()
+        return self._arrived_col
 
     @property
     def epoch(self) -> np.ndarray:

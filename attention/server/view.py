@@ -81,6 +81,7 @@ class ViewBuilder:
             ids=tuple(ids[i] for i in rows) if len(rows) != len(ids) else ids,
             seq=self.store.seq[rows],
             epoch=self.store.epoch[rows],
+            arrived=self.store.arrived[rows],
             xyz=sub,
             pan=aim.pan[rows],
             tilt=aim.tilt[rows],
