@@ -224,10 +224,10 @@ class HeadModel:
         points. Concave along either joint near the centre, which the searches rely on."""
         return self._slack(pan, tilt, points, margin)[0]
 
-    def fovea_mask(self, pan: Any, tilt: Any, points: Any, margin: float = 0.0) -> np.ndarray:
+    def fovea_mask(self, pan: Any, tilt: Any, points: Any, margin: Any = 0.0) -> np.ndarray:
         """THE fovea test: per (pose, point) pair, broadcasting ``pan``/``tilt`` against the
         leading axes of ``points`` (``(..., 3)``, robot frame), the half-angles shrunk by
-        ``margin`` radians. A point is in it when it is ahead of the lens and its slack
+        ``margin`` radians (negative: widened; an array: one per point). A point is in it when it is ahead of the lens and its slack
         (:meth:`fovea_slack`) is >= 0; NaN points never are.
 
         Planning (with the tick margin), crediting and the metrics (with none) all call
@@ -236,12 +236,16 @@ class HeadModel:
         with np.errstate(invalid="ignore"):
             return (vx > 0) & (slack >= 0)
 
-    def _slack(self, pan: Any, tilt: Any, points: Any, margin: float
+    def _slack(self, pan: Any, tilt: Any, points: Any, margin: Any
                ) -> tuple[np.ndarray, np.ndarray]:
         th, tv = self.fovea_tangents
-        if margin:
-            th = math.tan(max(math.atan(th) - margin, 1e-6))
-            tv = math.tan(max(math.atan(tv) - margin, 1e-6))
+        if np.ndim(margin):             # one margin per point (the last axis of points)
+            m = np.asarray(margin, dtype=float)
+            th = np.tan(np.clip(math.atan(th) - m, 1e-6, 1.5))
+            tv = np.tan(np.clip(math.atan(tv) - m, 1e-6, 1.5))
+        elif margin:
+            th = math.tan(min(max(math.atan(th) - margin, 1e-6), 1.5))
+            tv = math.tan(min(max(math.atan(tv) - margin, 1e-6), 1.5))
         vx, vy, vz = self.camera_coordinates(pan, tilt, points)
         return np.minimum(th * vx - np.abs(vy), tv * vx - np.abs(vz)), vx
 

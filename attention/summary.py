@@ -64,6 +64,7 @@ class RunResult:
     dwell_s: float
     moving: bool | None                # None: no scene to tell
     extra: dict[str, Any] = field(default_factory=dict)
+    ignored: list[dict[str, str]] = field(default_factory=list)   # want_see giving no point
 
     def summary(self) -> dict[str, Any]:
         """The ``neck simulate --json`` object."""
@@ -88,6 +89,7 @@ class RunResult:
             "rotation_rad": r.rotation_rad,
             "unreachable": r.unreachable,
             "unreachable_reasons": r.unreachable_reasons,
+            "ignored": [dict(e) for e in self.ignored],
             "watchdog": r.watchdog,
             "per_point_max_s": r.per_point_max_s,
             "per_point_max_observed_s": r.per_point_max_observed_s,

@@ -23,6 +23,7 @@ from neck_driver.errors import NeckError
 
 from .clients import make_clients
 from .faults import AdapterLost, AlertStop, FaultPolicy, FaultStop, ServoLost
+from .ignored import IgnoredTargets
 from .kinematics import HeadModel
 from .metrics import Metrics
 from .policies import Policy, make_policy, policy_names
@@ -47,6 +48,7 @@ class _Run:
         self.duration = duration
         self.counters0 = counters0
         self.clients: list[Any] = []
+        self.ignored: IgnoredTargets | None = None
         self.t0: float | None = None
         self.t_end: float | None = None
         self.wall0 = time.perf_counter()
@@ -269,6 +271,7 @@ class AttentionSystem:
                                        points=self.client_points, types=self.client_types,
                                        on_error=lambda c, e: server.faults.client_failed(
                                            c.type_name, e))
+            run.ignored = IgnoredTargets(self.graph, [c.type_name for c in run.clients])
             try:
                 server.start()
             except Exception as exc:
@@ -296,6 +299,8 @@ class AttentionSystem:
         wall = time.perf_counter() - run.wall0
         for client in run.clients:
             client.close(remove_points=False)
+        if run.ignored is not None:
+            run.ignored.close()
         run.server.close()
         if run.started:
             self._rest(run.error)
@@ -352,4 +357,5 @@ class AttentionSystem:
             self.name, policy.name or type(policy).__name__,
             t_end - (run.t0 if run.t0 is not None else t_end), report,
             wall, server.cycles, self.seed, self.tick, self.dwell,
-            self.scenario.moving if self.scenario is not None else None, extra).summary()
+            self.scenario.moving if self.scenario is not None else None, extra,
+            run.ignored.ignored if run.ignored is not None else []).summary()

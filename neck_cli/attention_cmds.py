@@ -97,6 +97,8 @@ def format_summary(s: dict) -> str:
                      f"(max / bound {'-' if ratio is None else f'{ratio:.2f}'})")
     if s["unreachable"]:
         lines.append(f"  unreachable points          {', '.join(s['unreachable'])}")
+    for e in s.get("ignored", []):
+        lines.append(f"  ignored want_see            {e['node']} ({e['type']}): {e['reason']}")
     if s.get("watchdog"):
         lines.append(f"  watchdog (head late)        {s['watchdog']}")
     return "\n".join(lines)

@@ -40,9 +40,10 @@ _DIRS = np.array([[1, 0], [-1, 0], [0, 1], [0, -1], [1, 1], [1, -1], [-1, 1], [-
                  dtype=float)
 
 
-def held_matrix(covers: Covers, poses: np.ndarray, idx: Sequence[int]) -> np.ndarray:
+def held_matrix(covers: Covers, poses: np.ndarray, points: Sequence[int] | np.ndarray
+                ) -> np.ndarray:
     """(m, len(idx)) bool, in blocks of poses so that no call is larger than ~4M pairs."""
-    idx = np.asarray(idx, dtype=int)
+    idx = np.asarray(points, dtype=int)
     poses = np.asarray(poses, dtype=float).reshape(-1, 2)
     block = max(1, 4_000_000 // max(1, len(idx)))
     parts = [np.asarray(covers(poses[s:s + block], idx), dtype=bool).reshape(-1, len(idx))

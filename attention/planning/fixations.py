@@ -150,7 +150,7 @@ def plan_fixations(targets, covers: Covers, extents, limits=None, *,
     lo, hi, nonempty = pose_boxes(targets, extents, limits)
     cand = sel[nonempty[sel]]
     unreachable = [sel[~nonempty[sel]]]
-    parts: list[tuple[list[tuple[np.ndarray, list[np.ndarray]]]]] = []
+    parts: list[tuple[tuple[np.ndarray, list[np.ndarray]], ...]] = []
     optimal = True
     if len(cand):
         for comp in components(lo[cand], hi[cand]):

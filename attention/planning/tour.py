@@ -17,7 +17,7 @@ import numpy as np
 
 __all__ = ["cycle_cost", "held_karp", "held_karp_path", "nearest_neighbour", "two_opt_move",
            "or_opt_move", "improve", "solve_tour", "cheapest_insertion", "orient_like",
-           "direction_vote", "legs"]
+           "direction_vote", "legs", "all_pairs_paths"]
 
 _EPS = 1e-12
 
@@ -264,3 +264,29 @@ def orient_like(order, reference) -> np.ndarray:
     if direction_vote(seq, len(ref)) < 0:
         return t[::-1].copy()
     return t
+
+
+def all_pairs_paths(W: np.ndarray) -> np.ndarray:
+    """(k, k): the shortest Hamiltonian path from node a to node b over all k nodes (exact
+    dynamic programme, every start at once; inf on the diagonal for k > 1). O(2^k k^3)."""
+    W = np.asarray(W, dtype=float)
+    k = len(W)
+    if k == 1:
+        return np.zeros((1, 1))
+    full = 1 << k
+    bits = (1 << np.arange(k)).astype(np.int64)
+    dp = np.full((k, full, k), np.inf)          # [start, visited, end]
+    dp[np.arange(k), bits, np.arange(k)] = 0.0
+    layers = _layers(k)
+    for s in range(1, k):
+        m = layers[s]
+        cur = dp[:, m, :]                                    # (k, |m|, k end)
+        tot = cur[:, :, :, None] + W[None, None, :, :]       # (start, |m|, from, to)
+        val = tot.min(axis=2)                                # (start, |m|, to)
+        free = (m[:, None] & bits[None, :]) == 0             # (|m|, to)
+        rows, cols = np.nonzero(free)
+        nm = m[rows] | bits[cols]
+        dp[:, nm, cols] = np.minimum(dp[:, nm, cols], val[:, rows, cols])
+    out = dp[:, full - 1, :]
+    np.fill_diagonal(out, np.inf)
+    return out

@@ -3,17 +3,18 @@
 :func:`scene_lower_bound` is the number ``neck simulate --json`` reports as
 ``lower_bound_s``; :func:`lower_bound_reporter` adds it to a summary. The theorem and its
 proof are :mod:`attention.planning.bound`'s; this module feeds it what a scenario means:
-which points exist when (:func:`scene_phases`), where the real head must look for each,
-and which poses' fovea holds them (:func:`phase_bound`). The bound is sound only if the
-regions' boxes contain the true regions, hence the probe's margin. A scene that changes
-is split into static phases and the maximum over the phases long enough to reach their
-steady state is reported; a scene with moving frames has none. docs/design.md
-("The lower bound of a scene") has the reasoning.
+which points exist when and which of them stand still (:func:`scene_phases`), where the
+real head can see each (:func:`attention.sight.sight`: points no pose within the limits
+holds are left out) and which poses' fovea holds them (:func:`phase_bound`, the head's own
+fovea test with no margin). The bound is sound only if the regions' boxes contain the true
+regions, hence the probe's margin. A scene that changes is split into phases between its
+events, each bounded over the points that stay still in it (a bound for a subset of the
+points is a bound for all); the maximum over the phases long enough to reach their steady
+state is reported. docs/design.md ("The lower bound of a scene") has the reasoning.
 """
 
 from __future__ import annotations
 
-import math
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -26,9 +27,11 @@ from ..kinematics import HeadModel
 from ..movetime import MoveTimeModel
 from ..planning import ProfileMetric, lower_bound, probe_extents
 from ..planning.bound import NOTE
-from ..policies.coverage import camera_covers, head_limits
+from ..policies.coverage import head_limits
 from ..scene import no_scene_reporter
-from .scenario import apply_event
+from ..sight import sight
+from .cells import PoseCells
+from .scenario import ScenarioPump
 
 __all__ = ["NOTE", "Phase", "lower_bound_reporter", "phase_bound", "scene_lower_bound",
            "scene_phases"]
@@ -36,12 +39,18 @@ __all__ = ["NOTE", "Phase", "lower_bound_reporter", "phase_bound", "scene_lower_
 
 @dataclass(frozen=True)
 class Phase:
-    """One static stretch of a scenario: [start_s, end_s) with these points (robot frame)."""
+    """One stretch of a scenario between events: [start_s, end_s) with these points (robot
+    frame, at the start) and which of them stand still throughout (``still``)."""
 
     start_s: float
     end_s: float
     ids: tuple[str, ...]
     xyz: np.ndarray
+    still: np.ndarray
+
+    @property
+    def static(self) -> bool:
+        return bool(self.still.all())
 
 
 class _Collect:
@@ -76,44 +85,52 @@ def _resolve(graph: Any, robot: str, points: dict[str, Any]) -> tuple[tuple[str,
 
 
 def scene_phases(scenario: Any, duration: float | None = None) -> list[Phase]:
-    """The static phases of ``scenario`` up to ``duration`` (default: the scenario's).
+    """The phases of ``scenario`` up to ``duration`` (default: the scenario's), one per
+    distinct event time.
 
-    Replays the scenario's events on a scratch graph with the real clients (so exactly the
-    points a run would hold), one phase per distinct event time. Moving frames are not
-    followed (a moving scenario has no bound anyway)."""
+    Replays the scenario on a scratch graph with the real clients and the scenario's own
+    pump (so exactly the points a run would hold, moving as they would); a point stands
+    still in a phase when its position at the phase's end is the one at its start."""
     end = float(scenario.duration if duration is None else duration)
     graph = scenario.build_graph()
     sink = _Collect()
     clients = make_clients(graph, sink, points=scenario.client_points)
+    pump = ScenarioPump(scenario, graph, 0.0)
     try:
         phases: list[Phase] = []
-        events = list(scenario.events)
-        t, i = 0.0, 0
-        while True:
-            while i < len(events) and events[i].at <= t + 1e-9:
-                apply_event(graph, events[i])
-                i += 1
-            t_next = min(events[i].at if i < len(events) else math.inf, end)
+        times = sorted({ev.at for ev in scenario.events if ev.at < end} | {0.0})
+        for t, t_next in zip(times, times[1:] + [end]):
+            pump(t)
             ids, xyz = _resolve(graph, scenario.robot, sink.points)
-            if t_next > t:
-                phases.append(Phase(t, t_next, ids, xyz))
-            if t_next >= end:
-                return phases
-            t = t_next
+            if t_next <= t:
+                continue
+            # Just before the next event: where the moving frames have taken the points.
+            pump(t_next - 1e-6 * max(1.0, t_next - t))
+            later_ids, later = _resolve(graph, scenario.robot, sink.points)
+            if later_ids == ids:
+                still = np.all(np.abs(later - xyz) <= 1e-9, axis=1)
+            else:
+                still = np.zeros(len(ids), dtype=bool)
+            phases.append(Phase(t, t_next, ids, xyz, still))
+        return phases
     finally:
         for c in clients:
             c.close(remove_points=False)
 
 
 _CACHE: OrderedDict[tuple, dict[str, Any]] = OrderedDict()
+#: Most points whose bound uses the cell model of the regions (boxes alone beyond).
+CELL_POINTS = 120
 
 
 def phase_bound(config: Any, xyz: np.ndarray, dwell: float) -> dict[str, Any]:
     """The bound of one point set (robot-frame ``xyz``) under head ``config`` and ``dwell``.
 
     Returns ``{"bound_s", "argument", "witness" (row indices), "cover_lb", "reachable",
-    "exact"}``; cached by the point set, the head and the dwell (one computation per static
-    scene, not one per cycle)."""
+    "exact", "points"}`` (``points``: how many the bound was computed over - fewer than
+    ``reachable`` when the scene is too big and a spread subset was bounded instead);
+    cached by the point set, the head and the dwell (one computation per static scene, not
+    one per cycle)."""
     head = HeadModel.from_config(config)
     model = MoveTimeModel.from_config(config)
     xyz = np.asarray(xyz, dtype=float).reshape(-1, 3)
@@ -122,20 +139,26 @@ def phase_bound(config: Any, xyz: np.ndarray, dwell: float) -> dict[str, Any]:
     if hit is not None:
         _CACHE.move_to_end(key)
         return dict(hit)
-    aim = head.aim(xyz) if len(xyz) else None
-    rows = np.flatnonzero(aim.reachable) if aim is not None else np.zeros(0, dtype=int)
+    seen = sight(head, xyz) if len(xyz) else None
+    rows = np.flatnonzero(seen.reachable) if seen is not None else np.zeros(0, dtype=int)
     out: dict[str, Any] = {"bound_s": 0.0, "argument": "cycle", "witness": [], "cover_lb": 0,
-                           "reachable": int(len(rows)), "exact": True}
-    if aim is not None and len(rows):
-        targets = np.column_stack([aim.pan[rows], aim.tilt[rows]])
-        covers = camera_covers(head, xyz[rows])
-        extents = probe_extents(covers, targets)
+                           "reachable": int(len(rows)), "exact": True, "points": int(len(rows))}
+    if seen is not None and len(rows):
+        # The regions of the true fovea (no margin) around the centring poses, within the
+        # true limits: the largest regions any schedule can use.
+        targets = np.column_stack([seen.centre_pan[rows], seen.centre_tilt[rows]])
+        extents = probe_extents(head.covers(xyz[rows]), targets)
+        held_sets = group_box = None
+        if len(rows) <= CELL_POINTS:
+            cells = PoseCells(head, xyz[rows], targets - extents, targets + extents)
+            if np.isfinite(cells.margin).all():
+                held_sets, group_box = cells.held_sets, cells.group_box
         lb = lower_bound(targets, extents, ProfileMetric.from_model(model), dwell,
-                         limits=head_limits(head))
+                         limits=head_limits(head), held_sets=held_sets, group_box=group_box)
         if lb is not None:
             out.update(bound_s=float(lb.seconds), argument=lb.argument,
                        witness=[int(rows[i]) for i in lb.witness], cover_lb=int(lb.cover_lb),
-                       exact=bool(lb.exact))
+                       exact=bool(lb.exact), points=int(lb.points))
     _CACHE[key] = dict(out)
     while len(_CACHE) > 64:
         _CACHE.popitem(last=False)
@@ -146,33 +169,39 @@ def scene_lower_bound(scenario: Any, *, dwell: float = 1.0, duration: float | No
                       config: Any = None) -> dict[str, Any]:
     """``{"lower_bound_s": float | None, "lower_bound": {...}}`` for a scenario.
 
-    ``lower_bound_s`` is the maximum of the phases' bounds (null when frames move, or when
-    no phase is long enough); ``lower_bound`` has the choice made, the note on what the
-    bound is about and each phase (start, end, points, reachable, bound, argument,
-    witness ids)."""
+    ``lower_bound_s`` is the maximum of the phases' bounds, each over the points that stay
+    still in it (null when no phase long enough has any); ``lower_bound`` has the choice
+    made, the note on what the bound is about and each phase (start, end, points, still,
+    reachable, bound, argument, witness ids, ``subset`` when a big phase was bounded by a
+    spread subset of its points, ``short`` when shorter than its own bound)."""
     config = scenario.head_config() if config is None else config
     detail: dict[str, Any] = {"choice": "max over static phases", "note": NOTE,
                               "dwell_s": float(dwell), "phases": []}
-    if scenario.moving:
-        detail["choice"] = "null: frames move"
-        return {"lower_bound_s": None, "lower_bound": detail}
     best: float | None = None
     for ph in scene_phases(scenario, duration):
-        b = phase_bound(config, ph.xyz, dwell)
+        still = np.flatnonzero(ph.still)
+        b = phase_bound(config, ph.xyz[still], dwell)
         short = (ph.end_s - ph.start_s) < b["bound_s"]
-        detail["phases"].append({
+        entry = {
             "start_s": ph.start_s, "end_s": ph.end_s, "points": len(ph.ids),
-            "reachable": b["reachable"], "bound_s": b["bound_s"], "argument": b["argument"],
-            "cover_lb": b["cover_lb"], "witness": [ph.ids[i] for i in b["witness"]],
-            "short": short})
-        if not short and len(ph.ids):
+            "still": int(len(still)), "reachable": b["reachable"], "bound_s": b["bound_s"],
+            "argument": b["argument"], "cover_lb": b["cover_lb"],
+            "witness": [ph.ids[still[i]] for i in b["witness"]], "short": short}
+        if b["points"] < b["reachable"]:
+            entry["subset"] = b["points"]
+        detail["phases"].append(entry)
+        if not short and len(still):
             best = b["bound_s"] if best is None else max(best, b["bound_s"])
+    if best is None and any(not p.static for p in scene_phases(scenario, duration)):
+        detail["choice"] = "null: every point moves"
+    elif any(p["still"] < p["points"] for p in detail["phases"]):
+        detail["choice"] = "max over phases, each over its points that stand still"
     return {"lower_bound_s": best, "lower_bound": detail}
 
 
 def lower_bound_reporter(sim: Any, report: Any) -> dict[str, Any]:
     """A summary reporter: ``lower_bound_s``, its detail, and ``bound_ratio`` =
-    ``unattended_s.max`` / ``lower_bound_s`` (null without a bound).
+    ``unattended_in_reach_max_s`` / ``lower_bound_s`` (null without a bound).
 
     ``sim`` is anything with ``scenario``, ``config`` (the head actually used) and
     ``dwell``; without a scenario there is no scene to bound: ``lower_bound_s`` is null."""
@@ -181,6 +210,7 @@ def lower_bound_reporter(sim: Any, report: Any) -> dict[str, Any]:
     out = scene_lower_bound(sim.scenario, dwell=sim.dwell, duration=report.duration_s,
                             config=sim.config)
     lb = out["lower_bound_s"]
-    u = report.unattended_s["max"]
+    # Judged over the points in reach: one no pose holds is unattended all along.
+    u = report.in_reach_max_s
     out["bound_ratio"] = (u / lb) if lb else None
     return out

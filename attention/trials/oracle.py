@@ -120,7 +120,7 @@ def _gtsp(D: np.ndarray, cluster: np.ndarray, k: int) -> tuple[float, list[int]]
         return 0.0, [0]
     full = 1 << k
     bit = (1 << cluster).astype(np.int64)
-    best = (math.inf, [])
+    best: tuple[float, list[int]] = (math.inf, [])
     pop = np.array([bin(m).count("1") for m in range(full)])
     for s in np.flatnonzero(cluster == 0):
         dp = np.full((full, n), np.inf)
@@ -143,11 +143,12 @@ def _gtsp(D: np.ndarray, cluster: np.ndarray, k: int) -> tuple[float, list[int]]
         last = dp[full - 1] + D[:, s]
         e = int(np.argmin(last))
         if last[e] < best[0]:
-            order, m, c = [], full - 1, e
+            order: list[int] = []
+            mask, c = full - 1, e
             while c >= 0:
                 order.append(c)
-                pc = int(par[m, c])
-                m ^= int(bit[c])
+                pc = int(par[mask, c])
+                mask ^= int(bit[c])
                 c = pc
             best = (float(last[e]), order[::-1])
     return best
@@ -160,7 +161,7 @@ def search_schedules(head: HeadModel, model: MoveTimeModel, ids: Sequence[str],
     cover size and the number of covers searched. Points no pose holds are left out."""
     s = sight(head, xyz)
     rows = np.flatnonzero(s.reachable)
-    ids = [ids[i] for i in rows]
+    ids = [ids[int(i)] for i in rows]
     xyz = np.asarray(xyz, dtype=float)[rows]
     n = len(ids)
     if n == 0:

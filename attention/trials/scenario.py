@@ -101,9 +101,10 @@ class Scenario:
 
     @property
     def moving(self) -> bool:
-        """True if any frame moves (a velocity) or any transform changes after the start."""
-        return any(ev.action == "set_transform"
-                   or (ev.action == "add_edge" and ev.edge is not None and ev.edge.is_transform)
+        """True if some frame moves at a velocity during the scene. A transform set or
+        added at an event (an object appearing, a jump) changes the scene between its
+        phases; nothing moves within them."""
+        return any(ev.action == "set_transform" and ev.velocity is not None
                    for ev in self.events)
 
     def tick_hook(self, graph: Any, t0: float) -> ScenarioPump:

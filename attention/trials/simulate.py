@@ -20,7 +20,8 @@ from typing import Any
 
 from neck_driver.neck import Neck
 
-from ..clients import AttentionClient, make_clients
+from ..clients import CLIENTS, AttentionClient, make_clients
+from ..ignored import IgnoredTargets
 from ..kinematics import HeadModel
 from ..metrics import Metrics, Report
 from ..policies import Policy, make_policy
@@ -77,6 +78,7 @@ class Simulation:
         self.neck, self.bus_name = build_fake_neck(self.config, self.clock, seed=seed,
                                                    servo_options=servo_options)
         self.clients: list[AttentionClient] = []
+        self.ignored: IgnoredTargets | None = None
         server: AttentionServer | None = None
         try:
             from neck_driver.fake import get_bus
@@ -95,6 +97,7 @@ class Simulation:
             self.pump = scenario.tick_hook(self.graph, self.t0)
             self.clients = make_clients(self.graph, server, clock=self.clock,
                                         points=scenario.client_points)
+            self.ignored = IgnoredTargets(self.graph, list(CLIENTS))
             server.tick_hooks.append(self.pump)
         except BaseException:
             self._close(server)
@@ -116,6 +119,8 @@ class Simulation:
 
         for c in self.clients:
             c.close(remove_points=False)
+        if self.ignored is not None:
+            self.ignored.close()
         if server is not None:
             server.close()
         try:
@@ -159,5 +164,6 @@ def simulate(scenario: Scenario | str | Path, policy: Policy | str = "paper", *,
         extra: dict[str, Any] = {}
         for reporter in reporters:
             extra.update(reporter(sim, report))
+        ignored = sim.ignored.ignored if sim.ignored is not None else []
     return RunResult(scenario.name, name, duration, report, wall, cycles, seed, tick, dwell,
-                     scenario.moving, extra)
+                     scenario.moving, extra, ignored)
