@@ -1,9 +1,11 @@
 """``neck simulate``: run an attention scenario on the emulated head in simulated time.
 
-    neck simulate SCENARIO --policy {paper,round-robin,scan} [--duration S] [--seed N] [--json]
+    neck simulate SCENARIO [--policy NAME] [--duration S] [--json]
 
 SCENARIO is a scenario file or a bundled scene's name; the ``--policy`` choices come from
-the policy registry. A bad scenario or argument exits 2 before anything runs.
+the policy registry. A bad scenario or argument exits 2 before anything runs. There is no
+seed: a trial is deterministic (simulated clock, no noise, ties broken by arrival order),
+so a seed would change nothing.
 """
 
 from __future__ import annotations
@@ -32,8 +34,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="selection policy (default: paper)")
     p.add_argument("--duration", type=float, metavar="S",
                    help="simulated seconds (default: the scenario's duration)")
-    p.add_argument("--seed", type=int, default=0, metavar="N",
-                   help="seed of the emulator and the policy's random generator (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run_simulate)
 
@@ -54,16 +54,12 @@ def run_simulate(args: argparse.Namespace) -> int:
         print(f"neck simulate: --duration must be a positive number of seconds, "
               f"got {args.duration}", file=sys.stderr)
         return EXIT_USAGE
-    if args.seed < 0:  # numpy's generators take non-negative seeds only
-        print(f"neck simulate: --seed must be a non-negative integer, got {args.seed}",
-              file=sys.stderr)
-        return EXIT_USAGE
     try:
         scenario = load_scenario(scenario_path(args.scenario))
     except ScenarioError as exc:
         print(f"neck simulate: bad scenario: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    result = simulate(scenario, args.policy, duration=args.duration, seed=args.seed,
+    result = simulate(scenario, args.policy, duration=args.duration,
                       reporters=summary_reporters())
     summary = result.summary()
     if args.json:

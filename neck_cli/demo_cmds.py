@@ -1,7 +1,7 @@
 """``neck demo``: the paper's experiments on the emulated head; a table in the shape of its
 Table 1, the figures and ``results.json``.
 
-    neck demo [--out DIR] [--duration S | --quick] [--jobs N] [--seed N]
+    neck demo [--out DIR] [--duration S | --quick] [--jobs N]
 
 An ``--out`` that cannot be a writable directory is exit 2, checked before any trial runs.
 """
@@ -47,8 +47,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help=f"{QUICK_S:g} s trials: a smoke test of the whole pipeline")
     p.add_argument("--jobs", type=int, default=2, metavar="N",
                    help="worker processes for the 16 trials (default 2; 1: in this process)")
-    p.add_argument("--seed", type=int, default=0, metavar="N",
-                   help="seed of the emulator and the policies (default 0)")
     p.set_defaults(func=run_demo)
 
 
@@ -128,10 +126,6 @@ def run_demo(args: argparse.Namespace) -> int:
     if args.jobs < 1:
         print(f"neck demo: --jobs must be >= 1, got {args.jobs}", file=sys.stderr)
         return EXIT_USAGE
-    if args.seed < 0:  # numpy's generators take non-negative seeds only
-        print(f"neck demo: --seed must be a non-negative integer, got {args.seed}",
-              file=sys.stderr)
-        return EXIT_USAGE
     out = Path(args.out)
     problem = _out_problem(out)
     if problem:
@@ -155,7 +149,7 @@ def run_demo(args: argparse.Namespace) -> int:
               f"max unattended {s['unattended_s']['max']:5.1f} s   "
               f"(elapsed {time.perf_counter() - t0:4.1f} s)", file=sys.stderr, flush=True)
 
-    results = run_grid(duration=duration, seed=args.seed, jobs=jobs, progress=progress)
+    results = run_grid(duration=duration, jobs=jobs, progress=progress)
     rows = table_rows(results)
     print("  figures ...", file=sys.stderr, flush=True)
     from attention.trials.figures import write_figures

@@ -54,10 +54,17 @@ def test_demo_writes_its_table_figures_and_json(tmp_path, capsys):
             "max_over_bound"} <= set(row)
 
 
-@pytest.mark.parametrize("argv", [["--duration", "-3"], ["--jobs", "0"], ["--seed", "-1"]])
+@pytest.mark.parametrize("argv", [["--duration", "-3"], ["--jobs", "0"]])
 def test_demo_bad_values_exit_2_and_write_nothing(tmp_path, argv):
     assert main(["demo", "--out", str(tmp_path / "x")] + argv) == 2
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("command", [["demo"], ["simulate", "exp1"]])
+def test_there_is_no_seed_flag_a_deterministic_trial_would_ignore(tmp_path, command):
+    with pytest.raises(SystemExit) as exc:
+        main(command + ["--seed", "1"])
+    assert exc.value.code == 2
 
 
 @pytest.mark.parametrize("where", ["a file", "under a file"])

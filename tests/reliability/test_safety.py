@@ -262,16 +262,13 @@ def _flag_values():
                                  "exp1.toml", ""]),
        policy=st.one_of(st.sampled_from(_policies()), st.sampled_from(_policies()),
                         st.text(max_size=5)),
-       duration=st.one_of(st.none(), _flag_values()),
-       seed=st.one_of(st.none(), _flag_values()), as_json=st.booleans())
-def test_random_neck_simulate_arguments(scenario, policy, duration, seed, as_json):
+       duration=st.one_of(st.none(), _flag_values()), as_json=st.booleans())
+def test_random_neck_simulate_arguments(scenario, policy, duration, as_json):
     import neck_driver.fake as fake
 
     argv = ["simulate", scenario, f"--policy={policy}"]
     if duration is not None:
         argv.append(f"--duration={duration}")
-    if seed is not None:
-        argv.append(f"--seed={seed}")
     argv += ["--json"] * as_json
     buses = []
     real_register = fake.register_bus
@@ -347,7 +344,7 @@ def test_unapplied_neck_speaks_the_profile_mode_of_the_servos(rig):
 
 
 @pytest.mark.parametrize("argv", [["look", "--port", "fake://x", "--pan=--", "--tilt=0"],
-                                  ["simulate", "exp1", "--seed=-1", "--duration=1"]])
+                                  ["simulate", "exp1", "--seed=1", "--duration=1"]])
 def test_bad_command_lines_found_by_the_properties_exit_2(argv):
     code, _, err = _run_cli(argv)
     assert code == 2 and "Traceback" not in err
