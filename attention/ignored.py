@@ -37,54 +37,64 @@ class IgnoredTargets:
         self._ever: dict[str, dict[str, str]] = {}      # node -> first entry
         self._served: set[str] = set()                  # got points at some time
         self._subs = [
-            graph.subscribe(self._on_change, kind="node"),
-            graph.subscribe(self._on_change, kind="transform", action=("added", "removed")),
-            graph.subscribe(self._on_change, kind="text", content=WANT_SEE, replay=True),
+            graph.subscribe(self._on_node, kind="node"),
+            graph.subscribe(self._on_transform, kind="transform", action=("added", "removed")),
+            graph.subscribe(self._on_want, kind="text", content=WANT_SEE, replay=True),
         ]
 
-    def _on_change(self, event: Any) -> None:
-        with self._lock:
-            self._refresh()
+    # Each event rechecks only the targets it can change: a want_see or a node its own,
+    # a transform appearing or going every target (rare next to the others).
 
-    def _wanted(self) -> list[tuple[str, str]]:
-        """(target, robot) of every want_see from a robot node."""
+    def _on_want(self, event: Any) -> None:
+        with self._lock:
+            self._check(event.edge.target)
+
+    def _on_node(self, event: Any) -> None:
+        with self._lock:
+            self._check(event.node.id)
+
+    def _on_transform(self, event: Any) -> None:
+        with self._lock:
+            for target in sorted(set(self._now) | self._served):
+                self._check(target)
+
+    def _robots(self, target: str) -> list[str]:
+        """The robot nodes with a want_see to ``target``."""
         g = self.graph
+        if not g.has_node(target):
+            return []
         out = []
-        for e in g.edges(kind="text", content=WANT_SEE):
+        for e in g.edges(target=target, kind="text", content=WANT_SEE):
             try:
                 if g.get_node(e.source).type == ROBOT_TYPE:
-                    out.append((e.target, e.source))
+                    out.append(e.source)
             except KeyError:
                 continue
         return out
 
-    def _refresh(self) -> None:
+    def _check(self, target: str) -> None:
+        self._now.pop(target, None)
+        robots = self._robots(target)
+        if not robots:
+            return
         g = self.graph
-        now: dict[str, dict[str, str]] = {}
-        for target, robot in self._wanted():
-            try:
-                node_type = g.get_node(target).type
-            except KeyError:
-                continue
-            if node_type not in self.types:
-                near = [t for t in self.types if t.lower() == node_type.lower()]
-                hint = f"; did you mean {near[0]!r}?" if near else ""
-                entry = {"node": target, "type": node_type,
-                         "reason": f"{UNKNOWN_TYPE} (known: {', '.join(self.types)}){hint}"}
-            elif not g.can_transform(target, robot):
-                entry = {"node": target, "type": node_type,
-                         "reason": f"{NO_TRANSFORM} {robot!r}"}
-            else:
-                self._served.add(target)
-                continue
-            if target in now:
-                continue
-            now[target] = entry
-            if target not in self._ever:
-                self._ever[target] = entry
-                logger.warning("want_see %r -> %r (type %r) gives no point: %s", robot, target,
-                               node_type, entry["reason"])
-        self._now = now
+        node_type = g.get_node(target).type
+        if node_type not in self.types:
+            near = [t for t in self.types if t.lower() == node_type.lower()]
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            entry = {"node": target, "type": node_type,
+                     "reason": f"{UNKNOWN_TYPE} (known: {', '.join(self.types)}){hint}"}
+        elif not any(g.can_transform(target, robot) for robot in robots):
+            entry = {"node": target, "type": node_type,
+                     "reason": f"{NO_TRANSFORM} {robots[0]!r}"}
+        else:
+            self._served.add(target)
+            return
+        self._now[target] = entry
+        if target not in self._ever:
+            self._ever[target] = entry
+            logger.warning("want_see %r -> %r (type %r) gives no point: %s", robots[0],
+                           target, node_type, entry["reason"])
 
     @property
     def ignored(self) -> list[dict[str, str]]:

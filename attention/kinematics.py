@@ -326,7 +326,8 @@ class CameraCovers:
     """``covers(poses (m, 2), idx) -> (m, len(idx)) bool``: which points each head pose
     holds, by :meth:`HeadModel.fovea_mask` (the planner's form of the camera test);
     :meth:`pairs` tests pose i against point idx[i] only (O(m), for probing regions) and
-    :meth:`slack` says how far inside the fovea (:meth:`HeadModel.fovea_slack`)."""
+    :meth:`slack` (:meth:`slack_pairs`) says how far inside the fovea
+    (:meth:`HeadModel.fovea_slack`)."""
 
     def __init__(self, head: HeadModel, points: Any, margin: float = 0.0):
         self.head = head
@@ -347,3 +348,8 @@ class CameraCovers:
         P = np.asarray(poses, dtype=float).reshape(-1, 2)
         pts = self.xyz[np.asarray(idx, dtype=int)]
         return self.head.fovea_slack(P[:, 0, None], P[:, 1, None], pts[None, :, :], self.margin)
+
+    def slack_pairs(self, poses: Any, idx: Any) -> np.ndarray:
+        P = np.asarray(poses, dtype=float).reshape(-1, 2)
+        pts = self.xyz[np.asarray(idx, dtype=int)]
+        return self.head.fovea_slack(P[:, 0], P[:, 1], pts, self.margin)

@@ -212,7 +212,7 @@ def one_tree_bound(W: np.ndarray, iterations: int = 60) -> float:
 def max_independent_set(compat: np.ndarray, node_budget: int = 20000) -> tuple[list[int], bool]:
     """Maximum set of pairwise incompatible points (bitmask branch and bound)."""
     n = len(compat)
-    adj = [int(sum(1 << j for j in np.flatnonzero(compat[i]) if j != i)) for i in range(n)]
+    adj = [sum(1 << int(j) for j in np.flatnonzero(compat[i]) if j != i) for i in range(n)]
     order = np.argsort(compat.sum(axis=1), kind="stable")
     best = _greedy_independent(compat, order)
     state = SearchState(list(best))

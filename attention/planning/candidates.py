@@ -36,27 +36,47 @@ SEARCH_LIMIT = 400
 #: pose-point pairs it may cost (a coarser grid beyond).
 GRID_STEP = 0.01
 GRID_PAIRS = 8_000_000
+#: Most pose-point pairs per call of the fovea test (memory: ~100 bytes a pair).
+BLOCK_PAIRS = 500_000
 _DIRS = np.array([[1, 0], [-1, 0], [0, 1], [0, -1], [1, 1], [1, -1], [-1, 1], [-1, -1]],
                  dtype=float)
 
 
 def held_matrix(covers: Covers, poses: np.ndarray, points: Sequence[int] | np.ndarray
                 ) -> np.ndarray:
-    """(m, len(idx)) bool, in blocks of poses so that no call is larger than ~4M pairs."""
+    """(m, len(idx)) bool, in blocks of poses of at most BLOCK_PAIRS pose-point pairs (the
+    fovea test keeps a dozen float arrays of that size alive)."""
     idx = np.asarray(points, dtype=int)
     poses = np.asarray(poses, dtype=float).reshape(-1, 2)
-    block = max(1, 4_000_000 // max(1, len(idx)))
+    block = max(1, BLOCK_PAIRS // max(1, len(idx)))
     parts = [np.asarray(covers(poses[s:s + block], idx), dtype=bool).reshape(-1, len(idx))
              for s in range(0, len(poses), block)]
     return np.vstack(parts) if parts else np.zeros((0, len(idx)), dtype=bool)
 
 
-def _least_slack(covers: Any, poses: np.ndarray, idx: np.ndarray, member: np.ndarray
-                 ) -> np.ndarray:
-    """Per pose row r: min over the members member[r] of the slack at poses[r] (inf: none)."""
-    s = np.asarray(covers.slack(poses, idx), dtype=float)
-    with np.errstate(invalid="ignore"):
-        return np.where(member, np.nan_to_num(s, nan=-np.inf), np.inf).min(axis=1)
+def _least_slack(covers: Any, poses: np.ndarray, idx: np.ndarray,
+                 pairs: tuple[np.ndarray, np.ndarray], rows: int) -> np.ndarray:
+    """Per row r of ``rows``: min of the slack of point idx[c] at poses[r] over the member
+    pairs (r, c) (inf: no member). Only those pairs are evaluated (``covers.slack_pairs``
+    when it has one, else blocks of ``covers.slack``)."""
+    r, c = pairs
+    out = np.full(rows, np.inf)
+    if not len(r):
+        return out
+    one = getattr(covers, "slack_pairs", None)
+    v = np.empty(len(r))
+    if one is not None:
+        for start in range(0, len(r), BLOCK_PAIRS):
+            sl = slice(start, start + BLOCK_PAIRS)
+            v[sl] = one(poses[r[sl]], idx[c[sl]])
+    else:                                   # blocks of rows against every point
+        block = max(1, BLOCK_PAIRS // max(1, len(idx)))
+        for start in range(0, rows, block):
+            sel = (r >= start) & (r < start + block)
+            full = np.asarray(covers.slack(poses[start:start + block], idx), dtype=float)
+            v[sel] = full[r[sel] - start, c[sel]]
+    np.minimum.at(out, r, np.nan_to_num(v, nan=-np.inf))
+    return out
 
 
 def central_poses(covers: Any, start: np.ndarray, member: np.ndarray, idx: np.ndarray,
@@ -69,13 +89,17 @@ def central_poses(covers: Any, start: np.ndarray, member: np.ndarray, idx: np.nd
     q = len(pose)
     if q == 0:
         return pose, np.zeros(0)
-    value = _least_slack(covers, pose, idx, member)
+    r, c = np.nonzero(member)
+    value = _least_slack(covers, pose, idx, (r, c), q)
+    k = len(_DIRS)
+    # Every member pair once per direction: trial row r * k + d.
+    rk = (r[:, None] * k + np.arange(k)[None]).ravel()
+    ck = np.repeat(c, k)
     step = np.maximum(0.25 * (hi - lo), 1e-4)
     for _ in range(iterations):
         trial = np.clip(pose[:, None, :] + step[:, None, :] * _DIRS[None], lo[:, None, :],
                         hi[:, None, :])                                   # (q, 8, 2)
-        v = _least_slack(covers, trial.reshape(-1, 2), idx,
-                         np.repeat(member, len(_DIRS), axis=0)).reshape(q, len(_DIRS))
+        v = _least_slack(covers, trial.reshape(-1, 2), idx, (rk, ck), q * k).reshape(q, k)
         j = np.argmax(v, axis=1)
         best = v[np.arange(q), j]
         up = best > value + 1e-15
@@ -185,7 +209,7 @@ def candidate_sets(covers: Covers, idx: np.ndarray, lo: np.ndarray, hi: np.ndarr
         rows = rows[maximal_rows(held[rows])]
     held, reps = held[rows], P[rows]
     value = np.full(len(held), -np.inf)
-    if has_slack and len(held):
+    if has_slack and len(held) and c <= 4 * CLIQUE_LIMIT:
         # Each set's most central pose: the least slack of its members, searched inside
         # the common box of their boxes (which holds every pose that holds them all).
         box_lo = np.where(held[:, :, None], lo[None], -np.inf).max(axis=1)
@@ -197,29 +221,40 @@ def candidate_sets(covers: Covers, idx: np.ndarray, lo: np.ndarray, hi: np.ndarr
 
 def components(lo: np.ndarray, hi: np.ndarray) -> list[np.ndarray]:
     """Connected components of the boxes' overlap graph (local indices), by a sweep over
-    pan with blocks of the overlap test: memory stays linear in the number of boxes."""
+    pan with blocks of the overlap test and a vectorised union-find: memory stays linear
+    in the number of boxes."""
     n = len(lo)
     parent = np.arange(n)
 
-    def find(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return int(i)
+    def roots(i: np.ndarray) -> np.ndarray:
+        r = parent[i]
+        while True:
+            up = parent[r]
+            if np.array_equal(up, r):
+                return r
+            r = up
 
     order = np.argsort(lo[:, 0], kind="stable")
-    for s in range(0, n, 512):
-        rows = order[s:s + 512]
+    starts = lo[order, 0]
+    for s in range(0, n, 256):
+        rows = order[s:s + 256]
         # Candidates: boxes starting before these rows' pan ends (sorted by pan start).
-        end = int(np.searchsorted(lo[order, 0], hi[rows, 0].max(), side="right"))
+        end = int(np.searchsorted(starts, hi[rows, 0].max(), side="right"))
         cols = order[:end]
-        ov = boxes_overlap(lo[rows], hi[rows], lo[cols], hi[cols])
-        for a, b in zip(*np.nonzero(ov)):
-            ra, rb = find(int(rows[a])), find(int(cols[b]))
-            if ra != rb:
-                parent[max(ra, rb)] = min(ra, rb)
-    roots = np.array([find(i) for i in range(n)], dtype=int)
-    return [np.flatnonzero(roots == r) for r in np.unique(roots)]
+        a, b = np.nonzero(boxes_overlap(lo[rows], hi[rows], lo[cols], hi[cols]))
+        a, b = rows[a], cols[b]
+        while len(a):
+            ra, rb = roots(a), roots(b)
+            differ = ra != rb
+            if not differ.any():
+                break
+            ra, rb = ra[differ], rb[differ]
+            # Hook the larger root under the smaller; a root hooked twice keeps one, and
+            # the next round joins the rest.
+            np.minimum.at(parent, np.maximum(ra, rb), np.minimum(ra, rb))
+            a, b = a[differ], b[differ]
+    labels = roots(np.arange(n))
+    return [np.flatnonzero(labels == r) for r in np.unique(labels)]
 
 
 def unique_rows(rows: np.ndarray) -> np.ndarray:

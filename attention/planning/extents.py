@@ -36,13 +36,15 @@ class ExtentCache:
         if fovea is not None and hasattr(fovea, "half_extents"):
             return np.asarray(fovea.half_extents(targets), dtype=float)
         out = np.zeros((len(ids), 2))
-        todo = []
-        for i, pid in enumerate(ids):
-            hit = self._probed.get(pid)
-            if hit is not None and np.allclose(hit[0], targets[i], atol=self.pose_tol, rtol=0):
-                out[i] = hit[1]
-            else:
-                todo.append(i)
+        known = [i for i, pid in enumerate(ids) if pid in self._probed]
+        todo = [i for i, pid in enumerate(ids) if pid not in self._probed]
+        if known:
+            old = np.array([self._probed[ids[i]][0] for i in known])
+            ext = np.array([self._probed[ids[i]][1] for i in known])
+            same = np.abs(old - targets[known]).max(axis=1) <= self.pose_tol
+            rows = np.asarray(known)
+            out[rows[same]] = ext[same]
+            todo += rows[~same].tolist()
         if todo:
             out[todo] = probe_extents(covers, targets, idx=todo)
             for i in todo:

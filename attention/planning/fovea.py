@@ -145,10 +145,13 @@ class BoxCovers:
     def __call__(self, poses, idx) -> np.ndarray:
         return self.slack(poses, idx) >= 0
 
-    def pairs(self, poses, idx) -> np.ndarray:
+    def slack_pairs(self, poses, idx) -> np.ndarray:
         p = np.asarray(poses, dtype=float).reshape(-1, 2)
         i = np.asarray(idx, dtype=int)
-        return np.minimum(p - self.lo[i], self.hi[i] - p).min(axis=1) + _TOL >= 0
+        return np.minimum(p - self.lo[i], self.hi[i] - p).min(axis=1) + _TOL
+
+    def pairs(self, poses, idx) -> np.ndarray:
+        return self.slack_pairs(poses, idx) >= 0
 
 
 def box_covers(lo, hi) -> Covers:

@@ -65,7 +65,7 @@ class PoseCells:
         self.half = 0.5 * size
         self.margin = self._margin(head, xyz, 0.5 * float(size.sum()))
         may = np.zeros((len(self.centres), n), dtype=bool)
-        block = max(1, CELL_PAIRS // 4 // max(n, 1))
+        block = max(1, 500_000 // max(n, 1))     # the fovea test's arrays stay small
         for s in range(0, len(self.centres), block):
             c = self.centres[s:s + block]
             may[s:s + block] = head.fovea_mask(c[:, 0, None], c[:, 1, None], xyz[None],

@@ -30,7 +30,10 @@ both; neither means no rotation.
 
 Every problem is a :class:`ScenarioError` (a ``ConfigError``) whose ``key`` names the
 entry, e.g. ``events[2].at`` or ``edges[0].xyz``: unknown keys, wrong types, malformed
-poses, nodes that do not exist when an edge or event needs them, events out of order.
+poses, nodes that do not exist when an edge or event needs them, events out of order, a
+``[clients.TYPE] points`` list over :data:`MAX_CLIENT_POINTS`, or an edge or event after
+which the scene would ask for more than :data:`MAX_SCENE_POINTS` attention points at once
+(what the planner and the bound are sized for: a 1,000-point scene simulates in seconds).
 Structural checks replay the whole file on a scratch graph, so an event that would fail
 at its time fails at load time instead, before anything runs.
 """
@@ -57,6 +60,10 @@ __all__ = ["Scenario", "ScenarioError", "bundled_scenarios", "load_scenario", "p
            "scenario_path"]
 
 SCHEMA = 1
+#: Most points a ``[clients.TYPE] points`` list may give each instance of the type.
+MAX_CLIENT_POINTS = 1000
+#: Most attention points a scene may ask for at once (want_see targets x their points).
+MAX_SCENE_POINTS = 5000
 _TOP_KEYS = {"schema", "duration", "robot", "head", "nodes", "edges", "events", "clients"}
 _ACTION_KEYS = {
     "add_node": ({"id", "type"}, set()),
@@ -236,6 +243,9 @@ def _client_points(v: Any, path: str | None) -> dict[str, list[tuple[float, floa
         pts = spec.get("points")
         if not isinstance(pts, list) or not pts:
             raise _err(f"{key}.points", "expected a non-empty array of [x, y, z]", path)
+        if len(pts) > MAX_CLIENT_POINTS:
+            raise _err(f"{key}.points", f"{len(pts)} points; at most {MAX_CLIENT_POINTS} per "
+                                        f"instance", path)
         out[type_name] = [_vector(p, f"{key}.points[{i}]", path) for i, p in enumerate(pts)]
     return out
 
@@ -292,16 +302,46 @@ def _replay(s: Scenario, path: str | None) -> None:
         # Clients only answer want_see edges from nodes of type robot.
         raise _err("robot", f"the robot node {s.robot!r} must have type \"robot\", "
                             f"not {g.get_node(s.robot).type!r}", path)
+    asked = _PointCount(g, s)
     for i, e in enumerate(s.edges):
         try:
             apply_edge(g, e)
         except GraphError as exc:
             raise _err(_where(f"edges[{i}]", exc), str(exc), path) from None
+        asked.check(f"edges[{i}]", path, e.content is not None)
     for ev in s.events:
         try:
             apply_event(g, ev)
         except GraphError as exc:
             raise _err(_where(ev.key, exc), str(exc), path) from None
+        asked.check(ev.key, path, ev.action in ("add_node", "remove_node")
+                    or (ev.edge is not None and ev.edge.content is not None))
+
+
+class _PointCount:
+    """How many attention points the scene asks for at once: each want_see target of a
+    known type brings its client's points (the scene's list or the type's own)."""
+
+    def __init__(self, graph: Any, scenario: Scenario):
+        from ..clients import CLIENTS, ROBOT_TYPE, WANT_SEE
+
+        self.graph = graph
+        self.per_type = {name: len(scenario.client_points.get(name, cls.points))
+                         for name, cls in CLIENTS.items()}
+        self.robot_type, self.want = ROBOT_TYPE, WANT_SEE
+
+    def check(self, key: str, path: str | None, changed: bool) -> None:
+        if not changed:
+            return
+        g = self.graph
+        targets = set()
+        for e in g.edges(kind="text", content=self.want):
+            if g.has_node(e.source) and g.get_node(e.source).type == self.robot_type:
+                targets.add(e.target)
+        total = sum(self.per_type.get(g.get_node(t).type, 0) for t in targets if g.has_node(t))
+        if total > MAX_SCENE_POINTS:
+            raise _err(key, f"the scene asks for {total} attention points at once here; at "
+                            f"most {MAX_SCENE_POINTS}", path)
 
 
 def _where(prefix: str, exc: Exception) -> str:
