@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import tracemalloc
+from typing import Any
 
 import numpy as np
 import pytest
@@ -23,15 +24,15 @@ from attention.trials.scenario_file import (
 )
 from attention.trials.simulate import simulate
 
-BASE = {
+BASE: dict[str, Any] = {
     "schema": 1, "duration": 10.0, "robot": "robot",
     "nodes": [{"id": "robot", "type": "robot"}],
     "edges": [],
 }
 
 
-def tables(n: int, data: dict | None = None) -> dict:
-    d = copy.deepcopy(data or BASE)
+def tables(n: int, data: dict[str, Any] | None = None) -> dict[str, Any]:
+    d: dict[str, Any] = copy.deepcopy(data or BASE)
     for k in range(n):
         d["nodes"].append({"id": f"t{k}", "type": "table"})
         d["edges"] += [{"source": "robot", "target": f"t{k}", "xyz": [2.0, 0.01 * k, 0.0]},
