@@ -14,9 +14,10 @@ change subscriptions; files. Node ids double as frame names.
     [1.0, 0.0, 0.75]
 
 Modules: :mod:`kg.model` (values), :mod:`kg.base` (the interface, ``GraphBase``),
-:mod:`kg.graph` (the in-process ``Graph``), :mod:`kg.frames` (pose math, frame tree,
-cache), :mod:`kg.events` (events, filters, delivery), :mod:`kg.mutations`
-(mutations as plain data), :mod:`kg.files` (dict and TOML), :mod:`kg.errors`.
+:mod:`kg.graph` (the in-process ``Graph``), :mod:`kg.store` (its tables and indexes),
+:mod:`kg.frames` (pose math, frame tree, cache), :mod:`kg.events` (events, filters,
+delivery), :mod:`kg.mutations` (mutations as plain data), :mod:`kg.files` (dict and
+TOML), :mod:`kg.errors`.
 
 ``kg`` depends on the standard library, numpy and tomli-w only; it knows nothing of
 servos or attention.

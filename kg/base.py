@@ -1,28 +1,14 @@
 """``GraphBase``: the interface every knowledge-graph backend offers its users.
 
-The contract users program against. It splits into:
+The mutators are concrete here and only build a plain-data mutation (:mod:`kg.mutations`)
+for ``_apply``, the single path by which a backend changes and where values are
+validated; queries, frames, subscriptions and transactions are each backend's own.
 
-* **Mutators** (concrete here): ``add_node``, ``remove_node``, ``add_edge``,
-  ``remove_edge``, ``set_transform``, ``remove_transform`` and ``apply``. Each only
-  builds a plain-data mutation (:mod:`kg.mutations`) and passes it to ``_apply``, the
-  single path by which any backend changes. Values are validated in ``_apply``, so
-  a mutation that arrives from elsewhere gets the same checks.
-* **Queries, frames, subscriptions, transactions** (abstract): implemented by a
-  backend on its local state.
-
-:class:`kg.Graph` is the in-process backend. A replicated graph (several processes
-sharing one graph, e.g. over Zenoh) subclasses :class:`GraphBase` or :class:`kg.Graph`
-and overrides ``_apply`` to put each mutation into the shared, ordered log; applying
-a mutation that came from the log produces the same events a local change does,
-so subscribers cannot tell the difference.
-
-Semantics all backends keep: nodes ``(id, type)`` with unique ids; text edges
-(several per pair, an exact duplicate merged) and at most one transform per ordered
-pair; an edge needs both nodes; removing a node removes its edges first; transform
-edges form a forest (a transform that would close a loop is refused); one event per
-change, delivered after the change is applied, in the order changes happened.
-
-Not owned here: storage, locking, caching, delivery (see :mod:`kg.graph`).
+Semantics all backends keep: nodes ``(id, type)`` with unique ids; text edges (several
+per pair, an exact duplicate merged) and at most one transform per ordered pair; an edge
+needs both nodes; removing a node removes its edges first; transform edges form a forest
+(a transform that would close a loop is refused); one event per change, delivered after
+the change is applied, in the order changes happened.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """The exception tree of the knowledge graph.
 
-Owns every error `kg` raises. Each class also inherits the nearest builtin so that
-generic handlers keep working (``except ValueError`` catches every graph error,
-``except KeyError`` catches a missing node or edge)::
+Each class also inherits the nearest builtin, so generic handlers keep working
+(``except ValueError`` catches every graph error, ``except KeyError`` a missing node or
+edge)::
 
     GraphError(ValueError)                  .where, .path, .message
     ├── NodeNotFound(GraphError, KeyError)  .node_id
@@ -10,18 +10,16 @@ generic handlers keep working (``except ValueError`` catches every graph error,
     ├── NodeTypeConflict(GraphError)        .node_id, .existing_type, .requested_type
     ├── InvalidValue(GraphError)            a malformed argument or file field
     │   ├── PoseError(InvalidValue)         bad xyz / rpy / quat
-    │   └── SchemaError(InvalidValue)       file layout: unknown key or kind, bad schema
+    │   └── SchemaError(InvalidValue)       a file or its layout: unreadable as TOML,
+    │                                       unknown key or kind, bad schema
     ├── TransactionError(GraphError)        misuse of Graph.transaction()
     └── FrameError(GraphError)              .frames = (a, b); no chain between a and b
         ├── FrameLoop(FrameError)           the transform would close a loop
         └── UnknownFrame(FrameError, NodeNotFound)   a frame that is not a node
 
-``where`` is the position of the offending value: a field name for API calls
-(``"xyz"``, ``"target"``) and a key path for files (``"edges[3].xyz"``); loaders
-prepend their own position with :func:`at`. Tests assert on these types and
-attributes, never on message text.
-
-This module does not decide *when* to raise; the graph and the loaders do.
+``where`` is the position of the offending value: a field name for API calls (``"xyz"``,
+``"target"``) and a key path for files (``"edges[3].xyz"``); loaders prepend their own
+position with :func:`at`. Tests assert on these types and attributes, never on text.
 """
 
 from __future__ import annotations

@@ -1,29 +1,11 @@
 """Change events, subscriber filters and their in-order delivery.
 
-Owns :class:`Event` (one per change), :class:`EventFilter`, :class:`Subscription`
-(the unsubscribe handle) and :class:`Dispatcher`, the queue that delivers events.
-
-Delivery model. The graph applies a change under its lock and, still under the lock,
-appends ``(subscription, event)`` pairs to the dispatcher's queue; so the queue order
-is the order the changes happened. After releasing the lock, the mutating thread calls
-:meth:`Dispatcher.drain`. Exactly one thread drains at a time: if another thread is
-already draining (or this same thread, re-entrantly, from inside a callback), ``drain``
-returns at once and the active drainer delivers the new events after the ones before
-them. Consequences, chosen on purpose:
-
-* callbacks run without the graph lock held, so they may read and mutate the graph;
-  a mutation from a callback is delivered after the current callback returns, never
-  nested inside it, and never deadlocks;
-* events reach every subscriber in one global order (``Event.seq`` increases);
-* a callback may run on a thread other than the one that made the change, and a
-  mutator may return before its events were delivered (when another thread is
-  draining). The graph a callback reads may already be newer than its event, never
-  older and never half-applied; the event itself carries the data.
-
-A callback that raises is logged on the ``"kg"`` logger and counted in
-``Subscription.errors``; delivery goes on.
-
-Not owned here: when events are produced (the graph) and locking of graph state.
+:class:`Event` (one per change), :class:`EventFilter`, :class:`Subscription` (the
+unsubscribe handle) and :class:`Dispatcher`, a queue with a single active drainer. The
+rule: events are queued under the graph lock, so in the order the changes happened, and
+delivered after it is released, never nested inside another callback; a callback that
+raises is logged on the ``"kg"`` logger and counted, and delivery goes on. Why so:
+docs/design.md, "Knowledge graph".
 """
 
 from __future__ import annotations
@@ -149,15 +131,17 @@ class EventFilter:
         if self.actions is not None and event.action not in self.actions:
             return False
         node, edge = event.node, event.edge
-        if self.kinds is not None and (NODE if node is not None else edge.kind) not in self.kinds:
-            return False
         if node is not None:
+            if self.kinds is not None and NODE not in self.kinds:
+                return False
             if (self.content is not None or self.source is not None or self.target is not None
                     or self.source_type is not None or self.target_type is not None):
                 return False
             if self.type is not None and node.type != self.type:
                 return False
-        else:
+        elif edge is not None:  # always: an event holds a node or an edge
+            if self.kinds is not None and edge.kind not in self.kinds:
+                return False
             if self.type is not None:
                 return False
             if self.source is not None and edge.source != self.source:

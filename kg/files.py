@@ -1,6 +1,6 @@
-"""A whole graph as plain data and as a TOML file.
+"""A whole graph as plain data and as a TOML file, with errors that say where.
 
-Owns the file layout and its validation::
+The layout::
 
     schema = 1
 
@@ -20,31 +20,29 @@ Owns the file layout and its validation::
     content = "want_see"
 
 An edge may also say ``kind = "text"`` or ``kind = "transform"``; without it the kind
-follows from its keys. Every error names its position (``edges[3].xyz``) in
-``.where`` and the file in ``.path``, and keeps the type the graph would raise
-(:class:`kg.NodeNotFound` for an edge to a missing node, :class:`kg.PoseError` for a
-bad pose, :class:`kg.SchemaError` for a layout problem). Loading is atomic: the
-entries are applied in one transaction, so a bad file leaves the graph as it was.
-
-Scenario files reuse the ``[[nodes]]`` / ``[[edges]]`` layout inside their own
-documents through :func:`graph_from_entries` and its ``where`` prefix.
-
-Not owned here: the graph rules themselves (the graph checks them as it applies the
-entries; this module only adds positions) and any other file format.
+follows from its keys. Every error names its position (``edges[3].xyz``) in ``.where``
+and the file in ``.path``, and keeps the type the graph would raise (``NodeNotFound``,
+``PoseError``, ``SchemaError`` for the layout or the file itself). Loading is atomic
+(one transaction), so a bad file leaves the graph as it was. :func:`read_toml` is the
+one way TOML is read here: a regular file of at most :data:`MAX_FILE_BYTES`, refused
+before it can exhaust memory. Scenario files reuse the ``[[nodes]]`` / ``[[edges]]``
+layout through :func:`graph_from_entries` and its ``where`` prefix.
 """
 
 from __future__ import annotations
 
 import os
+import stat
+import sys
 import tempfile
 from collections.abc import Collection, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-try:
+if sys.version_info >= (3, 11):
     import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib  # type: ignore[no-redef]
+else:  # the same parser, before it joined the standard library
+    import tomli as tomllib  # type: ignore[import-not-found]
 
 import tomli_w
 
@@ -54,9 +52,13 @@ from .errors import GraphError, SchemaError, at
 from .model import EDGE_KINDS, TEXT, TRANSFORM
 
 SCHEMA = 1
+# The largest TOML file read: ample for a graph of some 100,000 edges, and small enough
+# that parsing it cannot exhaust memory (a device or an endless file is refused as such).
+MAX_FILE_BYTES = 16 * 1024 * 1024
 _POSE_KEYS = ("xyz", "rpy", "quat")
 
-__all__ = ["SCHEMA", "graph_to_dict", "graph_from_dict", "graph_from_entries", "load_graph", "save_graph"]
+__all__ = ["SCHEMA", "MAX_FILE_BYTES", "graph_to_dict", "graph_from_dict", "graph_from_entries",
+           "load_graph", "save_graph", "read_toml"]
 
 
 def graph_to_dict(graph: GraphBase) -> dict[str, Any]:
@@ -164,15 +166,43 @@ def graph_from_dict(data: Any, graph: GraphBase | None = None) -> GraphBase:
     return graph_from_entries(data.get("nodes", []), data.get("edges", []), graph)
 
 
+def _file_error(message: str, path: Path) -> SchemaError:
+    error = SchemaError(message)
+    error.path = str(path)
+    return error
+
+
+def read_toml(path: str | os.PathLike[str], *, limit: int = MAX_FILE_BYTES) -> dict[str, Any]:
+    """The TOML document in ``path``.
+
+    ``OSError`` if it cannot be opened (``FileNotFoundError`` if it does not exist);
+    :class:`kg.SchemaError` with ``.path`` if it is not a regular file, is larger than
+    ``limit`` bytes, is not UTF-8 TOML, or nests deeper than the parser can follow.
+    """
+    path = Path(path)
+    # Checked before opening: opening a device or a FIFO can block or act on it.
+    if not stat.S_ISREG(os.stat(path).st_mode):
+        raise _file_error("not a regular file (a TOML file is read whole, so a device, "
+                          "pipe or directory is refused)", path)
+    with open(path, "rb") as f:
+        if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):  # replaced since the check
+            raise _file_error("not a regular file", path)
+        data = f.read(limit + 1)
+    if len(data) > limit:
+        raise _file_error(f"larger than {limit} bytes, the most a TOML file here may hold",
+                          path)
+    try:
+        return tomllib.loads(data.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:  # TOML is UTF-8 text
+        raise _file_error(f"invalid TOML: {exc}", path) from None
+    except RecursionError:
+        raise _file_error("invalid TOML: arrays or tables nested too deeply to read", path) from None
+
+
 def load_graph(path: str | os.PathLike[str], graph: GraphBase | None = None) -> GraphBase:
     """Read a TOML graph file; errors carry ``.path`` and ``.where``."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:  # TOML is UTF-8 text
-        error = SchemaError(f"invalid TOML: {exc}")
-        error.path = str(path)
-        raise error from None
+    data = read_toml(path)
     try:
         return graph_from_dict(data, graph)
     except GraphError as exc:

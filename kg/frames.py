@@ -1,29 +1,17 @@
 """Pose math and the frame tree behind ``Graph.transform()``.
 
-Owns: rotation conversions (roll/pitch/yaw fixed axes X-Y-Z as ROS ``setRPY``,
+Rotation conversions (roll/pitch/yaw about the fixed axes X-Y-Z as ROS ``setRPY``,
 quaternions ``(x, y, z, w)``), rigid 4x4 matrices and their inverses, and
-:class:`FrameTree`, the forest formed by the transform edges with its lookup cache.
-
-Conventions (ROS): the transform edge ``A -> B`` holds the pose of B in A, so its
-matrix ``T_A_B`` maps points expressed in B into A. ``lookup(a, b)`` returns
-``T_b_a``, the matrix mapping points in frame ``a`` into frame ``b``.
-
-The cache. Every tree has a root; each frame caches ``(root, T_root_f, T_f_root)``
-(the inverse made on first use). A lookup is then one matrix product,
-``T_b_root @ T_root_a``, whatever the chain length. The cache keeps one invariant: *a cached frame has all its ancestors cached*
-(an entry is computed from its parent's entry). So when the edge above a frame
-changes, invalidating its subtree can stop at the first uncached frame: the work of
-an invalidation is bounded by the number of entries it drops, i.e. paid for by the
-lookups that built them. Re-rooting a tree (to attach it under another one)
-invalidates that whole tree the same way.
-
-Not owned here: which frames exist (the graph checks node ids before calling in),
-validation of pose numbers (:mod:`kg.model`), locking (the graph's lock guards this
-structure; nothing here is thread-safe on its own).
+:class:`FrameTree`, the forest of transform edges with its lookup cache. Conventions
+(ROS): the edge ``A -> B`` holds the pose of B in A, so its matrix ``T_A_B`` maps points
+expressed in B into A; ``lookup(a, b)`` returns ``T_b_a``. The cache keeps one invariant
+(a cached frame has all its ancestors cached; docs/design.md, "Knowledge graph").
+Nothing here is thread-safe on its own: the graph's lock guards it.
 """
 
 from __future__ import annotations
 
+import builtins
 import math
 from collections.abc import Iterator, Sequence
 
@@ -353,7 +341,7 @@ class FrameTree:
         """Frames on the chain from ``a`` to ``b``, both included."""
         up_a = list(self._ancestors(a))
         index = {f: i for i, f in enumerate(up_a)}
-        up_b = []
+        up_b: list[str] = []
         for node in self._ancestors(b):
             if node in index:
                 return up_a[: index[node] + 1] + up_b[::-1]
@@ -362,7 +350,7 @@ class FrameTree:
 
     # -- introspection (tests, debugging) --------------------------------------
 
-    def links(self) -> set[frozenset[str]]:
+    def links(self) -> builtins.set[frozenset[str]]:
         """The unordered frame pairs joined by an edge."""
         return {frozenset((child, p)) for child, p in self._parent.items()}
 
@@ -379,7 +367,7 @@ class FrameTree:
             assert t_inv is None or np.allclose(t_inv @ t, _IDENTITY), frame
             if frame in self._parent:
                 assert self._parent[frame] in self._cache, frame
-        seen: set[str] = set()
+        seen: builtins.set[str] = set()
         for frame in self._parent:  # acyclic: every walk ends at a root
             walk = set()
             for node in self._ancestors(frame):

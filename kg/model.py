@@ -1,13 +1,10 @@
 """The values the graph holds: :class:`Node`, :class:`Edge` and :class:`Pose`.
 
-Owns their validation and their plain-data form (``to_dict``), nothing else: the
-rules that relate values to each other (an edge needs both nodes, one transform per
-ordered pair, ...) belong to :mod:`kg.graph`. All three are frozen and hashable, so
-events can hand them out without copies.
-
-A :class:`Pose` keeps exactly what it was given: ``rpy`` or ``quat``, never both, as
-floats. The quaternion is not rewritten to unit norm (a file saved again reads the
-same); it is normalised when the matrix is built.
+Each validates itself and has a plain-data form (``to_dict``); how values relate to each
+other (an edge needs both nodes, ...) is the graph's business. All three are frozen and
+hashable, so events hand them out without copies. A :class:`Pose` keeps exactly what it
+was given - ``rpy`` or ``quat``, never both, as finite floats; the quaternion is not
+rewritten to unit norm, so a saved file reads back the same - and builds its matrix once.
 """
 
 from __future__ import annotations
@@ -108,7 +105,7 @@ class Pose:
         m = np.asarray(matrix, dtype=float)
         if m.shape != (4, 4):
             raise PoseError(f"expected a 4x4 matrix, got shape {m.shape}", where="matrix")
-        xyz = tuple(float(v) for v in m[:3, 3])
+        xyz = (float(m[0, 3]), float(m[1, 3]), float(m[2, 3]))
         if form == "rpy":
             return cls(xyz, rpy=matrix_to_rpy(m[:3, :3]))
         if form == "quat":

@@ -1,9 +1,8 @@
 """Mutations as plain data: the one currency in which the graph changes.
 
-Every public mutator of :class:`kg.GraphBase` builds one of these dicts and hands it
-to ``_apply``; an :class:`kg.Event` converts back with :func:`from_event`. A
-replicated graph (a later issue) ships these dicts between processes and applies
-them in one agreed order; a log of them replays a graph. The formats::
+Every public mutator of :class:`kg.GraphBase` builds one of these dicts and hands it to
+``_apply``; an :class:`kg.Event` converts back with :func:`from_event`, so a log of them
+replays a graph. The formats::
 
     {"op": "add_node",         "id": str, "type": str}
     {"op": "remove_node",      "id": str, "missing_ok": bool}
@@ -12,8 +11,8 @@ them in one agreed order; a log of them replays a graph. The formats::
     {"op": "set_transform",    "source": str, "target": str, "xyz": [3], "rpy": [3] | "quat": [4]}
     {"op": "remove_transform", "source": str, "target": str, "missing_ok": bool}
 
-``missing_ok`` is optional (default false). Values are validated when applied, not
-here, so a dict that came over a wire gets the same checks as an API call.
+``missing_ok`` is optional (default false). Values are validated when applied, not here,
+so a dict that came from a file or a wire gets the same checks as an API call.
 """
 
 from __future__ import annotations

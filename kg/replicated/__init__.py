@@ -9,11 +9,13 @@ starts late or comes back after a partition fetches what it missed::
     with ReplicatedGraph("neck", connect=["tcp/127.0.0.1:7447"]) as graph:
         graph.add_edge("robot", "table_1", "want_see")   # every replica sees it
 
-Modules: :mod:`.crdt` (the merge rules, the cases they decide, pure),
-:mod:`.codec` (the wire format), :mod:`.graph` (``ReplicatedGraph``: the CRDT state
-and the view users read), :mod:`.sync` (publishing, receiving, anti-entropy),
-:mod:`.transport` (the Zenoh session, the only module that imports ``zenoh``),
-:mod:`.config` (defaults, endpoints, access control).
+Modules: :mod:`.crdt` (the merge rules, the cases they decide, pure), :mod:`.hlc`
+(the stamps' clock), :mod:`.digest` (the state's fingerprint for anti-entropy),
+:mod:`.codec` (the wire format, decoded with limits), :mod:`.graph` (``ReplicatedGraph``:
+the CRDT state and the view users read), :mod:`.reconcile` (bringing the view to the
+state), :mod:`.sync` (publishing, receiving, anti-entropy), :mod:`.transport` (the Zenoh
+session, the only module that imports ``zenoh``), :mod:`.config` (defaults, endpoints,
+access control).
 
 Importing this package does not need Zenoh (the CRDT and detached replicas work
 without it); opening a networked replica does: ``pip install 'neck[zenoh]'``.

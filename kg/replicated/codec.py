@@ -25,7 +25,7 @@ from typing import Any
 
 from ..errors import GraphError
 from ..model import EDGE_KINDS, TEXT, Pose
-from .crdt import BUCKETS
+from .digest import BUCKETS
 
 __all__ = ["VERSION", "CodecError", "encode", "decode", "encode_digest", "decode_digest"]
 

@@ -1,60 +1,26 @@
-"""How a replica is configured and how to restrict who may write to the graph.
+"""How a replica is configured, and how to restrict who may write to the graph.
 
-Owns the defaults (graph name, endpoint), the checks on names and endpoints,
-:func:`write_acl` and :func:`from_options` (the replica a set of command-line style
-options asks for, or none: what ``neck run --kg-name ...`` uses); pure (no Zenoh
-import; :func:`from_options` imports the graph only when it opens one), so tools can
-build configurations without opening anything. :mod:`kg.replicated.transport` turns
-them into a ``zenoh.Config``.
+The defaults (graph name, endpoint), the checks on names and endpoints, :func:`write_acl`
+and :func:`from_options` (the replica command-line style options ask for, or none: what
+``neck run --kg-name ...`` uses). Pure - no Zenoh import - so tools can build
+configurations without opening anything.
 
-Defaults. With no ``listen`` and no ``connect`` a replica works on one machine with
-nothing to set up: it listens on loopback at :data:`DEFAULT_ENDPOINT`
-(``tcp/127.0.0.1:7447``, Zenoh's own port; the first process on the machine gets it,
-and the bind failing in the others is not an error) and on a loopback port of its
-own, and connects to :data:`DEFAULT_ENDPOINT`. Peers then learn each other's own ports
-by Zenoh's gossip and connect directly, so the mesh survives the first process going
-away. Given ``listen`` or ``connect``, only what is given is used (``listen`` then
-defaults to a loopback port of its own). ``scouting`` switches Zenoh's multicast
-scouting, off by default; gossip over established links stays on.
+Rules a user must know (the reasons: docs/design.md, "Knowledge graph"):
 
-Where a replica listens. ``ReplicatedGraph.endpoints`` (and ``endpoint``, the first) are
-the endpoints its session really holds, read back from Zenoh's admin space once it is
-open (``@/<zid>/peer``: its locators): an endpoint whose bind failed - the default port
-held by another process, or any endpoint when a ``zenoh_config`` turns
-``listen/exit_on_failure`` off - is left out, and a wildcard address is replaced by the
-addresses Zenoh bound. Every replica therefore enables the admin space. It is read-only,
-but it answers whoever can query the session, and (eclipse-zenoh 1.10.2) tells more than
-the locators: ``@/<zid>/peer`` holds the config's ``metadata`` object, the exact Zenoh and
-rustc versions, and every connected peer's zid and link addresses; ``@/<zid>/session/**``
-has the details of each link. No credentials appear there. So by default a replica also
-enables an ``access_control`` that allows everything except ``query`` messages on ``@/**``
-arriving from peers (rule ``kg-no-remote-admin``; the session's own queries are not
-filtered): other sessions get no answer from its admin space, while replication and
-anti-entropy queries on ``NAME/kg/**`` work as before. A ``zenoh_config`` that enables an
-``access_control`` of its own is left as it is (with 1.10.2, a subject matching every peer
-added next to subjects by interface disabled the rules of both): add to each of its
-policies a rule ``{"id": ..., "permission": "deny", "flows": ["ingress"], "messages":
-["query"], "key_exprs": ["@/**"]}`` to hide the admin space from those subjects; peers
-matching none of its subjects can still read it.
-
-Listening beyond loopback is an explicit choice: an endpoint that is not loopback is
-refused unless ``allow_remote=True``.
-
-Who may write. A peer that reaches a replica can change the robot's graph and so move
-its head. Exposing the graph therefore takes, all in Zenoh's own configuration
-(``zenoh_config``):
-
-1. authentication: ``transport/auth/usrpwd`` (``user``, ``password`` and, on the side
-   that checks, a ``dictionary_file`` of ``user:password`` lines), or TLS with client
-   certificates (``transport/link/tls``: ``enable_mtls``, the root CA, cert and key);
-   an unauthenticated peer then cannot open a session at all;
-2. access control: :func:`write_acl` builds an ``access_control`` section that
-   denies, on arrival, the ``put``, ``delete`` and ``reply`` messages on ``NAME/kg/**``
-   of the subjects that may only watch (by ``usernames``, ``cert_common_names`` or
-   ``interfaces``). ``reply`` as well: anti-entropy pulls state with queries, and a
-   reader's replies would otherwise carry its writes in;
-3. the same rules on every trusted replica: a replica passes on, through
-   anti-entropy, whatever it has accepted.
+* With no ``listen`` and no ``connect`` a replica listens on loopback at
+  :data:`DEFAULT_ENDPOINT` and on a loopback port of its own, and connects to
+  :data:`DEFAULT_ENDPOINT`; given either, only what is given is used. Listening beyond
+  loopback takes ``allow_remote=True``.
+* A peer that reaches a replica can move the robot's head: exposing the graph takes
+  authentication (``transport/auth/usrpwd`` or TLS with client certificates), an
+  ``access_control`` from :func:`write_acl` for the peers that may only watch, and the
+  same rules on every trusted replica.
+* A replica enables Zenoh's admin space (to learn where it really listens) and, unless its
+  ``zenoh_config`` enables an ``access_control`` of its own, one that denies peers'
+  queries on ``@/**`` (rule ``kg-no-remote-admin``). A config with its own section is left
+  as it is: add to each of its policies the rule ``{"id": ..., "permission": "deny",
+  "flows": ["ingress"], "messages": ["query"], "key_exprs": ["@/**"]}`` to hide the admin
+  space from those subjects; peers matching none of its subjects can still read it.
 """
 
 from __future__ import annotations

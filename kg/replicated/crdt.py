@@ -1,35 +1,10 @@
-"""The replicated graph's merge logic: a state-based CRDT with hybrid logical clocks.
+"""The replicated graph's merge rules: a state-based CRDT over stamped writes.
 
-Pure: no network, no threads, no locks (the caller serialises access). Owns the
-:class:`HLC`, the replica state (:class:`State`), the merge of deltas into it, the
-graph it stands for (:meth:`State.node_type`, :meth:`State.edge_view`,
-:meth:`State.materialize`), and its digest for anti-entropy. It does not own the wire
-format (:mod:`kg.replicated.codec`), the in-process view and its events
-(:mod:`kg.replicated.graph`) or the transport.
-
-Stamps. Every write carries a stamp ``(wall_ns, counter, replica_id)`` from a hybrid
-logical clock: stamps of one replica strictly increase, a replica that has seen a stamp
-only makes larger ones afterwards (so "after" in causality is "after" in stamp order),
-and concurrent writes are ordered by wall time, then counter, then replica id, the same
-way on every replica. Stamps are unique, so every comparison below has a winner.
-
-The state, per element:
-
-* node ``id``: ``removed`` (the largest stamp of a removal, or none) and ``adds``, the
-  creation stamp -> type of every add later than ``removed``. The node exists iff some
-  add survives. Each surviving add is an *incarnation* of the node.
-* edge key ``(source, target, kind, content)`` (a transform's content is ``None``):
-  ``removed`` and ``regs``, one register per creation stamp ``c > removed``, each
-  holding the incarnations of both end nodes it was created on, the stamp of its last
-  write and, for a transform, the pose written then. A local ``add_edge`` /
-  ``set_transform`` of an edge the replica does not see creates a register; a
-  ``set_transform`` of a visible edge writes into its live register.
-
-Merging is a join: ``removed`` takes the maximum; adds and registers are unions, a
-register keeping its latest write; anything a removal covers is dropped. A register
-whose end-node incarnation was removed (``inc <= node.removed``) is dropped too. The
-state a replica holds therefore depends only on the set of deltas it has received, not
-on their order or repetition, and equal sets give equal digests.
+Pure: no network, no threads, no locks (the caller serialises access). A delta is the
+state of one element, or a part of it; merging is a join (maximum of removal stamps,
+union of adds and registers, anything a removal covers dropped), so the state depends
+only on the set of deltas received, not on their order or repetition. The layout of the
+state and why it is built so: docs/design.md, "Knowledge graph".
 
 What the state means (the cases it decides):
 
@@ -55,35 +30,23 @@ What the state means (the cases it decides):
   connected): the frame forest is the minimum spanning forest by creation stamp, i.e.
   the older link stays and the newer one is shadowed, as a single graph would have
   refused it. A shadowed transform is kept and appears if the older link goes away.
-
-After a partition heals, each side gets the other's deltas and both apply the rules
-above to the union: everything either side added survives unless the rules say
-otherwise (no change is lost to the order of reconnection), and whatever either side
-removed stays removed on both (nothing comes back because the other side still held
-an old copy). ``tests/kg/replicated/test_processes.py`` plays one such partition.
-
-Tombstones (``removed`` stamps of nodes and edges) are kept for the life of the
-replica, so a stale write can never undo a removal; their number is bounded by the
-node ids and edge keys ever used. Wall clocks matter only for concurrent writes: a
-replica whose clock runs far ahead wins those; causality never depends on them.
+* **A partition heals**: each side gets the other's deltas and both apply the rules
+  above to the union; nothing either side added is lost to the order of reconnection,
+  and nothing either side removed comes back (``tests/kg/replicated/test_processes.py``).
 """
 
 from __future__ import annotations
 
-import hashlib
-import time
-import zlib
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterable, Iterator
 from typing import Any
 
 from ..model import TEXT, TRANSFORM, Pose
+from .digest import BUCKETS, Digest, bucket_of, element_hash
+from .hlc import Stamp
 
-__all__ = ["Stamp", "HLC", "State", "NodeState", "EdgeState", "Reg", "BUCKETS",
-           "node_delta", "edge_delta"]
+__all__ = ["State", "NodeState", "EdgeState", "Reg", "EdgeKey", "node_delta", "edge_delta"]
 
-Stamp = tuple  # (wall_ns: int, counter: int, replica_id: str)
 EdgeKey = tuple  # (source, target, kind, content or None), as kg.Edge.key
-BUCKETS = 256
 
 # A delta is the state of one element, or a part of it:
 #   ("n", id, removed | None, ((c, type), ...))
@@ -98,36 +61,15 @@ def edge_delta(key: EdgeKey, removed: Stamp | None = None, regs: Iterable = ()) 
     return ("e", key, removed, tuple(regs))
 
 
-class HLC:
-    """Hybrid logical clock of one replica. ``wall`` returns nanoseconds (injectable)."""
-
-    def __init__(self, replica_id: str, wall: Callable[[], int] | None = None):
-        self.replica_id = replica_id
-        self._wall = wall or time.time_ns
-        self._l = 0
-        self._c = 0
-
-    def now(self) -> Stamp:
-        """A stamp larger than every stamp made or observed here before."""
-        pt = self._wall()
-        if pt > self._l:
-            self._l, self._c = pt, 0
-        else:
-            self._c += 1
-        return (self._l, self._c, self.replica_id)
-
-    def observe(self, stamp: Stamp) -> None:
-        """Account for a stamp seen in a remote delta."""
-        if stamp[0] > self._l or (stamp[0] == self._l and stamp[1] > self._c):
-            self._l, self._c = stamp[0], stamp[1]
-
-
 class NodeState:
     __slots__ = ("removed", "adds", "type", "live", "first")
 
     def __init__(self, removed: Stamp | None = None, adds: dict | None = None):
         self.removed = removed
         self.adds: dict[Stamp, str] = adds if adds is not None else {}
+        self.type: str | None = None
+        self.live: frozenset[Stamp] = frozenset()
+        self.first: Stamp | None = None
         self._derive()
 
     def _derive(self) -> None:
@@ -173,24 +115,6 @@ def _covered(stamp: Stamp, removed: Stamp | None) -> bool:
     return removed is not None and stamp <= removed
 
 
-def _stable_hash(text: str) -> int:
-    return int.from_bytes(hashlib.blake2b(text.encode(), digest_size=16).digest(), "big")
-
-
-def _pose_key(p: Pose | None) -> tuple | None:
-    return None if p is None else (p.xyz, p.rpy, p.quat)
-
-
-def canonical(delta: tuple) -> str:
-    """The canonical text of an element state (what the digest hashes): the ``repr`` of
-    plain tuples of strings, ints and floats, the same in every process."""
-    if delta[0] == "n":
-        entries = sorted(delta[3])
-    else:
-        entries = sorted((c, i, j, s, _pose_key(p)) for c, i, j, s, p in delta[3])
-    return repr((delta[0], delta[1], delta[2], entries))
-
-
 class State:
     """One replica's CRDT state. ``merge`` deltas in; read the graph they stand for.
 
@@ -202,8 +126,12 @@ class State:
         self.nodes: dict[str, NodeState] = {}
         self.edges: dict[EdgeKey, EdgeState] = {}
         self.by_node: dict[str, dict[EdgeKey, None]] = {}
-        self._hash: dict[tuple, tuple[int, int]] = {}  # element -> (bucket, hash)
-        self.digest: list[int] = [0] * BUCKETS
+        self._digest = Digest()
+
+    @property
+    def digest(self) -> list[int]:
+        """The per-bucket digest of the state (see :mod:`kg.replicated.digest`)."""
+        return self._digest.buckets
 
     # -- merging ------------------------------------------------------------------
 
@@ -235,6 +163,7 @@ class State:
         if st is None:
             st = self.nodes[nid] = NodeState()
         if grow:
+            assert removed is not None
             st.removed = removed
             st.adds = {c: t for c, t in st.adds.items() if c > removed}
         st.adds.update(fresh)
@@ -294,6 +223,7 @@ class State:
             self.by_node.setdefault(key[0], {})[key] = None
             self.by_node.setdefault(key[1], {})[key] = None
         if grow:
+            assert removed is not None
             st.removed = removed
             st.regs = {c: g for c, g in st.regs.items() if c > removed}
         st.regs.update(updates)
@@ -334,48 +264,34 @@ class State:
     def element_delta(self, element: tuple) -> tuple | None:
         """The full state of one element as a delta (``None`` if it has none)."""
         if element[0] == "n":
-            st = self.nodes.get(element[1])
-            return None if st is None else node_delta(element[1], st.removed, st.adds.items())
-        st = self.edges.get(element[1])
-        if st is None:
+            node = self.nodes.get(element[1])
+            return None if node is None else node_delta(element[1], node.removed, node.adds.items())
+        edge = self.edges.get(element[1])
+        if edge is None:
             return None
-        return edge_delta(element[1], st.removed, ((c, *g) for c, g in st.regs.items()))
+        return edge_delta(element[1], edge.removed, ((c, *g) for c, g in edge.regs.items()))
 
-    @staticmethod
-    def bucket_of(element: tuple) -> int:
-        """The element's digest bucket (a stable hash of its id, not Python's ``hash``)."""
-        return zlib.crc32(repr(element).encode()) % BUCKETS
+    bucket_of = staticmethod(bucket_of)
 
     def _rehash(self, element: tuple) -> None:
-        old = self._hash.pop(element, None)
-        if old is not None:
-            self.digest[old[0]] ^= old[1]
-            bucket = old[0]
-        else:
-            bucket = self.bucket_of(element)
-        delta = self.element_delta(element)
-        if delta is None:
-            return
-        h = _stable_hash(canonical(delta))
-        self._hash[element] = (bucket, h)
-        self.digest[bucket] ^= h
+        self._digest.update(element, self.element_delta(element))
 
     def elements(self, buckets: Iterable[int] | None = None) -> Iterator[tuple]:
         """Element states as deltas: nodes first, then edges; optionally only some buckets."""
-        wanted = None if buckets is None else set(buckets)
-        for element, (bucket, _) in list(self._hash.items()):
-            if wanted is None or bucket in wanted:
+        members = self._digest.members(buckets)
+        for element in members:
+            if element[0] == "n":
                 delta = self.element_delta(element)
-                if delta is not None and delta[0] == "n":
+                if delta is not None:
                     yield delta
-        for element, (bucket, _) in list(self._hash.items()):
-            if element[0] == "e" and (wanted is None or bucket in wanted):
+        for element in members:
+            if element[0] == "e":
                 delta = self.element_delta(element)
                 if delta is not None:
                     yield delta
 
     def diff_buckets(self, other: list[int]) -> list[int]:
-        return [i for i, (a, b) in enumerate(zip(self.digest, other)) if a != b]
+        return self._digest.diff(other)
 
     # -- what the state means -------------------------------------------------------
 
@@ -413,13 +329,14 @@ class State:
     def edge_view(self, key: EdgeKey) -> tuple[Stamp, Pose | None] | None:
         """``(weight, pose)`` if the edge exists (before the frame-forest rule):
         ``weight`` is its oldest live creation stamp, ``pose`` that of its latest write."""
-        weight = latest = None
+        weight: Stamp | None = None
+        latest: Reg | None = None
         for c, g in self._live_regs(key):
             if weight is None or c < weight:
                 weight = c
             if latest is None or g[2] > latest[2]:
                 latest = g
-        if weight is None:
+        if weight is None or latest is None:
             return None
         return weight, latest[3]
 
@@ -461,16 +378,18 @@ class State:
             assert all(not _covered(c, st.removed) for c in st.adds), nid
             fresh = NodeState(st.removed, dict(st.adds))
             assert (fresh.type, fresh.live, fresh.first) == (st.type, st.live, st.first), nid
-        for key, st in self.edges.items():
-            assert st.regs or st.removed is not None, key
+        for key, est in self.edges.items():
+            assert est.regs or est.removed is not None, key
             rs, rt = self._removed_of(key[0]), self._removed_of(key[1])
-            for c, g in st.regs.items():
-                assert not _covered(c, st.removed), key
+            for c, g in est.regs.items():
+                assert not _covered(c, est.removed), key
                 assert not _covered(g[0], rs) and not _covered(g[1], rt), key
             assert key in self.by_node[key[0]] and key in self.by_node[key[1]], key
         assert sum(len(b) for n, b in self.by_node.items()) == sum(
             1 if k[0] == k[1] else 2 for k in self.edges)
         digest = [0] * BUCKETS
         for element in [("n", n) for n in self.nodes] + [("e", k) for k in self.edges]:
-            digest[self.bucket_of(element)] ^= _stable_hash(canonical(self.element_delta(element)))
+            delta = self.element_delta(element)
+            assert delta is not None, element
+            digest[bucket_of(element)] ^= element_hash(delta)
         assert digest == self.digest

@@ -1,38 +1,13 @@
 """``ReplicatedGraph``: a :class:`kg.Graph` that is one replica of a shared graph.
 
-Owns the replica's CRDT state (:mod:`kg.replicated.crdt`) and keeps the inherited
-in-process graph, the *view* every query, frame lookup and subscription reads, equal
-to what that state stands for. It does not own the merge rules, the wire format or the
-network (:mod:`kg.replicated.sync`, :mod:`kg.replicated.transport`).
-
-One apply path. Every change, local or remote, runs inside ``Graph._apply`` under the
-graph lock and records its events through the same raw operations, so subscribers get
-the same :class:`kg.Event` objects for a peer's change as for their own:
-
-* a **local** mutation first runs the ordinary handler, with all of ``Graph``'s checks
-  and errors (a replica refuses what a single graph refuses, judged on its own view);
-  if it changed the view, the matching delta gets a fresh stamp, is merged into the
-  CRDT state and waits in the outbox;
-* a **remote** delta is merged into the CRDT state, and the elements it touched are
-  *reconciled*: the view is brought to what the state now says, removing edges before
-  their nodes and adding nodes before their edges. A peer's message is merged delta by
-  delta, in the order its changes were made, so without conflicts subscribers here get
-  the events the peer's own subscribers got. A conflict shows as what it decided: an
-  edge that appears and is dropped again, a node whose type changes (removed with its
-  edges, added again with the winning type). State fetched by anti-entropy (a join, a
-  lost message, a healed partition) brings the net change at once: subscribers see
-  where the graph ended up, not every step taken while this replica was away.
-
-Transactions keep their meaning: the deltas of a committed transaction go out as one
-message (a peer applies them in one step too), and a rollback undoes the CRDT changes
-with the view (the state's journal) and drops the unsent deltas.
-
-The frame forest. Transform edges must stay a forest; the CRDT keeps the older link
-of a loop (minimum spanning forest by creation stamp, see :mod:`kg.replicated.crdt`).
-The view maintains it incrementally: a new link that closes a loop displaces the
-newest link on the loop if it is older than that, else it is *shadowed*; when a link
-goes away the shadowed links are tried again, oldest first. ``check_replica()``
-compares the result with the state's from-scratch answer.
+The replica holds a CRDT state (:mod:`kg.replicated.crdt`) and keeps the inherited
+in-process graph - the view every query, frame lookup and subscription reads - equal
+to what that state stands for. The rule: every change, local or a peer's, runs through
+``Graph._apply`` under the graph lock and records its events through the same primitive
+operations, so a subscriber cannot tell a peer's change from a local one. A local
+mutation is checked as a single graph checks it, then stamped, merged and queued to go
+out; a peer's deltas are merged one by one and the view reconciled
+(:mod:`kg.replicated.reconcile`). Why it is built so: docs/design.md, "Knowledge graph".
 """
 
 from __future__ import annotations
@@ -44,14 +19,15 @@ from typing import Any
 
 from ..errors import InvalidValue, SchemaError
 from ..graph import Graph
-from ..model import TEXT, TRANSFORM, Edge, Node
+from ..model import TEXT, TRANSFORM
 from . import codec
 from .config import check_name
-from .crdt import HLC, State, edge_delta, node_delta
+from .crdt import State, edge_delta, node_delta
+from .hlc import HLC
+from .reconcile import Reconciler
 
 __all__ = ["ReplicatedGraph"]
 
-Key = tuple
 _MERGE = "\0merge"  # the internal op remote deltas travel through Graph._apply with
 
 
@@ -86,8 +62,9 @@ class ReplicatedGraph(Graph):
         self.replica_id = _check_replica_id(replica_id) if replica_id is not None else uuid.uuid4().hex[:16]
         self._crdt = State()
         self._hlc = HLC(self.replica_id, wall_clock)
-        self._tw: dict[Key, tuple] = {}        # view transform -> its weight (creation stamp)
-        self._hidden: dict[Key, None] = {}     # live transforms shadowed by older links
+        self._view = Reconciler(self._crdt, self._store, add_node=self._raw_add_node,
+                                remove_node=self._raw_remove_node, put_edge=self._raw_put_edge,
+                                remove_edge=self._raw_remove_edge)
         self._journal: list[tuple[int, list]] = []   # (unit mark, CRDT undo) of the open tx
         self._pending: list[tuple[int, list]] = []   # (unit mark, deltas) of the open tx
         self._outbox: list[tuple] = []                # committed deltas not yet sent
@@ -117,7 +94,7 @@ class ReplicatedGraph(Graph):
 
     def __repr__(self) -> str:
         return (f"<ReplicatedGraph {self.name!r} replica={self.replica_id} "
-                f"nodes={len(self._nodes)} edges={len(self._edges)}>")
+                f"nodes={len(self._store.nodes)} edges={len(self._store.edges)}>")
 
     # -- the network face ---------------------------------------------------------
 
@@ -228,7 +205,7 @@ class ReplicatedGraph(Graph):
         if undone:
             for journal in reversed(undone):
                 self._crdt.restore(journal)
-            self._rebuild_forest_index()
+            self._view.rebuild()
 
     def _flush(self) -> None:
         if not self._outbox:
@@ -270,7 +247,7 @@ class ReplicatedGraph(Graph):
         key = (s, t, TRANSFORM, None)
         if op == "remove_transform":
             return [edge_delta(key, now())]
-        pose = self._edges[key].content
+        pose = self._store.edges[key].content
         live = crdt.live_reg(key)
         if live is not None:  # moving a frame: a write into the register the view shows
             c, reg = live
@@ -291,123 +268,14 @@ class ReplicatedGraph(Graph):
                 observe(entry[0])
                 if d[0] == "e":
                     observe(entry[3])
-            self._merge((d,), unit)
+            self._merge([d], unit)
 
     def _merge(self, deltas: list[tuple], unit: int) -> None:
         journal: list = []
         touched_nodes, touched_edges = self._crdt.merge(deltas, journal)
         if journal:
             self._journal.append((unit, journal))
-        self._reconcile(touched_nodes, touched_edges)
-
-    # -- bringing the view to the state ------------------------------------------------
-
-    def _reconcile(self, nodes: dict[str, None], edges: dict[Key, None]) -> None:
-        crdt = self._crdt
-        repair = False
-        for n in nodes:
-            have = self._nodes.get(n)
-            if have is not None and have.type != crdt.node_type(n):
-                repair |= self._drop_node(n)
-        for n in nodes:
-            want = crdt.node_type(n)
-            if want is not None and n not in self._nodes:
-                self._raw_add_node(Node(n, want))
-        inserts = []
-        for k in edges:
-            view = crdt.edge_view(k)
-            have = self._edges.get(k)
-            if k[2] == TEXT:
-                if view is None:
-                    if have is not None:
-                        self._raw_remove_edge(k)
-                elif have is None:
-                    inserts.append((k, view))
-                continue
-            if k in self._hidden:
-                del self._hidden[k]
-                if view is not None:
-                    inserts.append((k, view))
-            elif view is None:
-                if have is not None:
-                    self._raw_remove_edge(k)
-                if k in self._tw:  # (a local removal has already taken it from the view)
-                    del self._tw[k]
-                    repair = True
-            elif have is None:
-                inserts.append((k, view))
-            elif k not in self._tw:
-                # A local creation, already in the view: the handler found no loop, and
-                # the newest link between two trees belongs to the forest.
-                self._tw[k] = view[0]
-            elif view[0] > self._tw[k] and self._hidden:
-                # Younger now (its oldest creation went away): it may no longer
-                # belong in the forest, so place it again.
-                self._raw_remove_edge(k)
-                del self._tw[k]
-                repair = True
-                inserts.append((k, view))
-            else:
-                self._tw[k] = view[0]
-                if have.content != view[1]:
-                    self._raw_put_edge(Edge(k[0], k[1], TRANSFORM, view[1]))
-        if repair and self._hidden:
-            self._repair()
-        for k, view in inserts:
-            if k[2] == TEXT:
-                self._raw_put_edge(Edge(k[0], k[1], TEXT, k[3]))
-            else:
-                self._insert_transform(k, view[0], view[1])
-
-    def _drop_node(self, n: str) -> bool:
-        """Remove a node and its view edges, as a local removal would; True if a
-        transform went (shadowed links may fit now)."""
-        incident = {**self._out.get(n, {}), **self._in.get(n, {})}
-        transforms = False
-        for key in sorted(incident, key=incident.__getitem__):
-            if key[2] == TRANSFORM:
-                del self._tw[key]
-                transforms = True
-            self._raw_remove_edge(key)
-        self._raw_remove_node(n)
-        return transforms
-
-    def _link(self, a: str, b: str) -> Key:
-        key = (a, b, TRANSFORM, None)
-        return key if key in self._edges else (b, a, TRANSFORM, None)
-
-    def _insert_transform(self, k: Key, weight: tuple, pose: Any) -> None:
-        s, t = k[0], k[1]
-        frames = self._frames
-        if frames.root(s) == frames.root(t):
-            path = frames.path(s, t)
-            links = [self._link(a, b) for a, b in zip(path, path[1:])]
-            newest = max(links, key=self._tw.__getitem__)
-            if self._tw[newest] < weight:
-                self._hidden[k] = None  # every link on the loop is older
-                return
-            self._raw_remove_edge(newest)
-            del self._tw[newest]
-            self._hidden[newest] = None
-        self._raw_put_edge(Edge(s, t, TRANSFORM, pose))
-        self._tw[k] = weight
-
-    def _repair(self) -> None:
-        crdt, frames = self._crdt, self._frames
-        views = {k: crdt.edge_view(k) for k in self._hidden}
-        for k in sorted(views, key=lambda k: views[k][0]):
-            if frames.root(k[0]) != frames.root(k[1]):
-                del self._hidden[k]
-                self._raw_put_edge(Edge(k[0], k[1], TRANSFORM, views[k][1]))
-                self._tw[k] = views[k][0]
-
-    def _rebuild_forest_index(self) -> None:
-        crdt = self._crdt
-        self._tw = {k: crdt.edge_view(k)[0] for k in self._by_kind[TRANSFORM]}
-        self._hidden = {}
-        for k in crdt.edges:
-            if k[2] == TRANSFORM and k not in self._tw and crdt.edge_view(k) is not None:
-                self._hidden[k] = None
+        self._view.reconcile(touched_nodes, touched_edges)
 
     # -- consistency (tests, debugging) --------------------------------------------------
 
@@ -417,9 +285,9 @@ class ReplicatedGraph(Graph):
             self._check_invariants()
             self._crdt.check()
             want = self._crdt.materialize()
-            assert {n.id: n.type for n in self._nodes.values()} == want["nodes"]
-            assert sorted(k for k in self._edges if k[2] == TEXT) == want["text"]
-            assert {k: e.content for k, e in self._edges.items() if k[2] == TRANSFORM} == want["transforms"]
-            assert self._tw == {k: self._crdt.edge_view(k)[0] for k in want["transforms"]}
-            live = {k for k in self._crdt.edges if k[2] == TRANSFORM and self._crdt.edge_view(k)}
-            assert set(self._hidden) == live - set(want["transforms"])
+            store = self._store
+            assert {n.id: n.type for n in store.nodes.values()} == want["nodes"]
+            assert sorted(k for k in store.edges if k[2] == TEXT) == want["text"]
+            assert {k: e.content for k, e in store.edges.items()
+                    if k[2] == TRANSFORM} == want["transforms"]
+            self._view.check(want["transforms"])

@@ -1,19 +1,17 @@
-"""The Zenoh side of the replicated graph: configuration, key expressions, messages.
+"""The Zenoh side of the replicated graph: the session, key expressions, raw payloads.
 
-Owns the Zenoh session of one replica and the only ``import zenoh`` in ``kg``. It
-moves opaque payloads (:mod:`kg.replicated.codec` makes them) and reports what
-arrives to a *sink* (:class:`kg.replicated.sync.Replicator`); it does not interpret
-them, merge, or keep any graph state.
-
-Key expressions, under the graph name ``NAME`` (default ``neck``)::
+The only ``import zenoh`` in ``kg``. It moves opaque payloads (:mod:`kg.replicated.codec`
+makes them) and reports what arrives to a *sink* (:class:`kg.replicated.sync.Replicator`),
+without interpreting them or keeping any graph state. Key expressions, under the graph
+name ``NAME`` (default ``neck``)::
 
     NAME/kg/ops/<replica>      put: a batch of deltas (one per local change or transaction)
     NAME/kg/state/<replica>    queryable: "?digest" -> bucket digests,
                                "?buckets=1,7,..." -> those buckets' elements, "" -> all
     NAME/kg/alive/<replica>    liveliness token: a peer appearing (join, partition healed)
 
-Configuration and who may write: see :mod:`kg.replicated.config`; :func:`build_config`
-turns the arguments into a ``zenoh.Config``.
+:func:`build_config` turns a replica's arguments into a ``zenoh.Config`` (defaults and
+access control: :mod:`kg.replicated.config`).
 """
 
 from __future__ import annotations

@@ -239,10 +239,10 @@ def test_a_new_parent_of_a_tree_root_keeps_the_tree_cached():
     g = chain_graph()
     g.add_node("gps", "frame")
     g.transform("camera", "map")
-    cached = dict(g._frames._cache)
+    cached = dict(g._store.frames._cache)
     g.set_transform("gps", "map", xyz=(10, 0, 0))  # a lone frame becomes map's parent
     # The map tree keeps its root (and its cache); gps hangs under it.
-    assert g._frames.root("gps") == "map"
-    assert g._frames._cache["camera"] is cached["camera"]
+    assert g._store.frames.root("gps") == "map"
+    assert g._store.frames._cache["camera"] is cached["camera"]
     np.testing.assert_allclose(g.transform_point((0, 0, 0), "camera", "gps"), [12, 1.6, 1], atol=1e-12)
     g._check_invariants()

@@ -13,7 +13,9 @@ import pytest
 
 from kg import Pose
 from kg.replicated import codec
-from kg.replicated.crdt import BUCKETS, HLC, State, edge_delta, node_delta
+from kg.replicated.crdt import State, edge_delta, node_delta
+from kg.replicated.digest import BUCKETS
+from kg.replicated.hlc import HLC
 
 TEXT, TF = "text", "transform"
 
