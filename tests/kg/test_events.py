@@ -146,7 +146,7 @@ def test_filter_argument_errors(g):
     with pytest.raises(kg.InvalidValue):
         g.subscribe(print, match=42)
     with pytest.raises(kg.InvalidValue) as info:
-        g.subscribe("not callable")  # type: ignore[arg-type]
+        g.subscribe("not callable")
     assert info.value.where == "callback"
 
 

@@ -254,7 +254,7 @@ def test_set_transform_argument_errors(g):
     with pytest.raises(kg.InvalidValue):
         g.set_transform("robot", "table_1", xyz=(0, 0, 0), pose=kg.Pose())
     with pytest.raises(kg.InvalidValue):
-        g.set_transform("robot", "table_1", pose=(0, 0, 0))  # type: ignore[arg-type]
+        g.set_transform("robot", "table_1", pose=(0, 0, 0))
     assert g.edges() == []
 
 
@@ -303,7 +303,7 @@ def test_apply_plain_mutations(g):
         g.apply({"op": "explode"})
     assert info.value.where == "op"
     with pytest.raises(kg.InvalidValue):
-        g.apply(["add_node"])  # type: ignore[arg-type]
+        g.apply(["add_node"])
 
 
 def test_subclass_can_intercept_every_mutation():
@@ -329,7 +329,7 @@ def test_subclass_can_intercept_every_mutation():
 
 def test_graph_base_is_abstract():
     with pytest.raises(TypeError):
-        kg.GraphBase()  # type: ignore[abstract]
+        kg.GraphBase()
 
 
 def test_repr(g):

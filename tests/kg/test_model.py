@@ -20,10 +20,10 @@ coords = st.floats(-100, 100, allow_nan=False)
 def test_node_and_edge_are_frozen_and_hashable():
     node = kg.Node("robot", "robot")
     with pytest.raises(AttributeError):
-        node.id = "other"  # type: ignore[misc]
+        node.id = "other"
     edge = kg.Edge("robot", "table_1", kg.TEXT, "want_see")
     with pytest.raises(AttributeError):
-        edge.content = "x"  # type: ignore[misc]
+        edge.content = "x"
     assert {node: 1}[kg.Node("robot", "robot")] == 1
     assert edge == kg.Edge("robot", "table_1", "text", "want_see")
     pose_edge = kg.Edge("a", "b", kg.TRANSFORM, Pose((1, 2, 3)))

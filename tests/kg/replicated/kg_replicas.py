@@ -35,26 +35,28 @@ class Peer:
 
     def __init__(self, *args: str):
         self.args = args
-        self.proc = subprocess.Popen(
+        self.proc = proc = subprocess.Popen(
             [sys.executable, str(HERE / "peer.py"), *args], stdin=subprocess.PIPE,
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
             env={**os.environ, "PYTHONPATH": str(ROOT)})
+        assert proc.stdin is not None and proc.stdout is not None and proc.stderr is not None
+        self.stdin, self.stdout, self.stderr = proc.stdin, proc.stdout, proc.stderr
         hello = self._line(20.0)
         self.endpoint, self.replica = hello["endpoint"], hello["replica"]
 
     def _line(self, timeout: float) -> dict:
         sel = selectors.DefaultSelector()
-        sel.register(self.proc.stdout, selectors.EVENT_READ)
+        sel.register(self.stdout, selectors.EVENT_READ)
         if not sel.select(timeout):
             raise TimeoutError(f"peer {self.args} did not answer within {timeout} s")
-        line = self.proc.stdout.readline()
+        line = self.stdout.readline()
         if not line:
-            raise RuntimeError(f"peer {self.args} exited: {self.proc.wait()} {self.proc.stderr.read()}")
+            raise RuntimeError(f"peer {self.args} exited: {self.proc.wait()} {self.stderr.read()}")
         return json.loads(line)
 
     def send(self, timeout: float = 30.0, **cmd) -> dict:
-        self.proc.stdin.write(json.dumps(cmd) + "\n")
-        self.proc.stdin.flush()
+        self.stdin.write(json.dumps(cmd) + "\n")
+        self.stdin.flush()
         return self._line(timeout)
 
     def dump(self) -> dict:
@@ -64,14 +66,14 @@ class Peer:
         if self.proc.poll() is None:
             self.proc.kill()
         self.proc.wait()
-        for f in (self.proc.stdin, self.proc.stdout, self.proc.stderr):
+        for f in (self.stdin, self.stdout, self.stderr):
             f.close()
 
-    def stop(self) -> int:
+    def stop(self) -> int | None:
         if self.proc.poll() is None:
             try:
-                self.proc.stdin.write(json.dumps({"cmd": "quit"}) + "\n")
-                self.proc.stdin.flush()
+                self.stdin.write(json.dumps({"cmd": "quit"}) + "\n")
+                self.stdin.flush()
                 self.proc.wait(10)
             except (BrokenPipeError, subprocess.TimeoutExpired):
                 pass

@@ -109,7 +109,7 @@ def main() -> int:
                         refused += 1
                 reply = {"applied": done, "refused": refused, "noop": noop, "kinds": kinds}
             elif kind == "apply":
-                errors = []
+                errors: list[str | None] = []
                 for op in cmd["ops"]:
                     try:
                         apply(graph, op)

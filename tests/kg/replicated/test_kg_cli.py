@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
-from kg_replicas import ROOT, endpoint, free_port
+from kg_replicas import ROOT, endpoint, free_port  # type: ignore[import-not-found]
 
 from neck_cli.main import main
 
@@ -41,6 +41,7 @@ def serve():
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
                                 env={**os.environ, "PYTHONPATH": str(ROOT)})
         procs.append(proc)
+        assert proc.stdout is not None
         sel = selectors.DefaultSelector()
         sel.register(proc.stdout, selectors.EVENT_READ)
         ready = sel.select(20)
@@ -121,6 +122,7 @@ def listening(pid: int) -> set[str]:
 
 def served_on(proc: subprocess.Popen) -> list[str]:
     """The endpoints serve's stderr line says it serves on."""
+    assert proc.stderr is not None
     line = proc.stderr.readline()
     match = re.search(r" on (.*); Ctrl-C", line)
     assert match, line
