@@ -45,8 +45,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import tomllib
-
 from neck_driver.errors import ConfigError
 
 __all__ = ["Scenario", "EdgeSpec", "EventSpec", "ScenarioError", "load_scenario", "parse_scenario",
@@ -410,10 +408,12 @@ def _where(prefix: str, exc: Exception) -> str:
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file; :class:`ScenarioError` on any problem."""
+    from kg import GraphError
+    from kg.files import read_toml
+
     p = Path(path)
     try:
-        with open(p, "rb") as f:
-            data = tomllib.load(f)
+        data = read_toml(p)  # a regular file of bounded size, TOML nested within reason
     except FileNotFoundError:
         if p.parent.name:  # a path: the user meant a file
             reason = "no such file"
@@ -425,8 +425,8 @@ def load_scenario(path: str | Path) -> Scenario:
     except OSError as exc:
         raise ScenarioError(f"{p}: cannot read the scenario: {exc.strerror or exc}", key="",
                             path=str(p)) from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:  # TOML is UTF-8 text
-        raise ScenarioError(f"{p}: not valid TOML: {exc}", key="", path=str(p)) from None
+    except GraphError as exc:
+        raise ScenarioError(f"{p}: {exc.message}", key="", path=str(p)) from None
     return parse_scenario(data, path=str(p), base_dir=p.parent, name=p.stem)
 
 

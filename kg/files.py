@@ -194,9 +194,9 @@ def read_toml(path: str | os.PathLike[str], *, limit: int = MAX_FILE_BYTES) -> d
     try:
         return tomllib.loads(data.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:  # TOML is UTF-8 text
-        raise _file_error(f"invalid TOML: {exc}", path) from None
+        raise _file_error(f"not valid TOML: {exc}", path) from None
     except RecursionError:
-        raise _file_error("invalid TOML: arrays or tables nested too deeply to read", path) from None
+        raise _file_error("not valid TOML: arrays or tables nested too deeply to read", path) from None
 
 
 def load_graph(path: str | os.PathLike[str], graph: GraphBase | None = None) -> GraphBase:

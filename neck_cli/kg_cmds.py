@@ -115,15 +115,14 @@ def _seed(name: str):
     included) is a scenario, read and validated whole by
     :func:`attention.scenario.load_scenario` as ``neck simulate`` reads it.
     """
-    import tomllib
-
     import kg
     from attention.scenario import ScenarioError, load_scenario, scenario_path
+    from kg.files import read_toml
 
     path = scenario_path(name)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        data = read_toml(path)
+    except (OSError, kg.GraphError):
         data = None  # load_scenario says what is wrong with the file
     if isinstance(data, dict) and set(data) <= _GRAPH_FILE_KEYS:
         try:

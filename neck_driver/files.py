@@ -1,32 +1,53 @@
-"""Files people edit: atomic text writes and TOML reads with errors that name the file.
+"""Files people edit: atomic text writes, and TOML reads with errors that name the file.
 
-Owns the one way the driver and calibration write files (a temporary file in the same
+The one way the driver and calibration write a file (a temporary file in the same
 directory, fsync, then ``os.replace``, optionally keeping the previous version as
-``FILE.bak``) and read TOML (``ConfigError`` with the path on a missing or malformed file).
-A process killed at any moment leaves either the old or the new complete file. It does not
-own schemas: validation of the data is the caller's (``config``, ``calibration.record``).
-``kg`` has its own copy of the write because it must not import the driver.
+``FILE.bak``), so a process killed at any moment leaves the old or the new complete file;
+and the one way they read TOML: a regular file of at most :data:`MAX_TOML_BYTES`, every
+failure a ``ConfigError`` with the path. Validating the data is the caller's.
 """
 
 from __future__ import annotations
 
 import os
 import shutil
+import stat
+import sys
 import tempfile
 from pathlib import Path
 
-import tomllib
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # the same parser, before it joined the standard library
+    import tomli as tomllib  # type: ignore[import-not-found]
 
 from neck_driver.errors import ConfigError
 
+# The largest TOML file read: a head file or a calibration result is a few kilobytes, and
+# a device or an endless file must be refused, not read until memory runs out.
+MAX_TOML_BYTES = 1024 * 1024
+
 
 def read_toml(path: str | os.PathLike) -> dict:
-    """Parse a TOML file; ``ConfigError(path=...)`` when it cannot be read or parsed."""
+    """Parse a TOML file; ``ConfigError(path=...)`` when it cannot be read or parsed, is
+    not a regular file, is larger than :data:`MAX_TOML_BYTES`, or nests too deeply."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        # Checked before opening: opening a device or a FIFO can block or act on it.
+        if not stat.S_ISREG(os.stat(p).st_mode):
+            raise ConfigError(f"{p} is not a regular file (a device, pipe or directory); "
+                              "give a TOML file", path=str(p))
+        with open(p, "rb") as f:
+            if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):  # replaced since the check
+                raise ConfigError(f"{p} is not a regular file", path=str(p))
+            data = f.read(MAX_TOML_BYTES + 1)
     except OSError as e:
         raise ConfigError(f"cannot read {p}: {e.strerror or e}", path=str(p)) from None
+    if len(data) > MAX_TOML_BYTES:
+        raise ConfigError(f"{p} is larger than {MAX_TOML_BYTES} bytes, the most a TOML file "
+                          "read here may hold", path=str(p))
+    try:
+        text = data.decode("utf-8")
     except UnicodeDecodeError as e:  # TOML is UTF-8 text
         raise ConfigError(f"{p} is not UTF-8 text: {e.reason} at byte {e.start}",
                           path=str(p)) from None
@@ -34,6 +55,9 @@ def read_toml(path: str | os.PathLike) -> dict:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{p} is not valid TOML: {e}", path=str(p)) from None
+    except RecursionError:
+        raise ConfigError(f"{p} is not valid TOML: arrays or tables nested too deeply to "
+                          "read", path=str(p)) from None
 
 
 def _unlink(path: str) -> None:
