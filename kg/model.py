@@ -46,7 +46,10 @@ def _numbers(value: Any, n: int, where: str) -> tuple[float, ...]:
         for v in items
     ):
         raise PoseError(f"expected {n} numbers, got {value!r}", where=where)
-    floats = tuple(float(v) for v in items)
+    try:
+        floats = tuple(float(v) for v in items)
+    except OverflowError:  # an integer too large for a float
+        floats = (math.inf,)
     if not all(math.isfinite(v) for v in floats):
         raise PoseError(f"expected {n} finite numbers, got {value!r}", where=where)
     return floats

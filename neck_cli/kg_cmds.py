@@ -28,8 +28,9 @@ zero-configuration defaults (loopback only; see :mod:`kg.replicated.config`).
 default, with ``--json`` one JSON object, the graph's ``to_dict()`` - and leaves.
 
 Exit codes: 0 success; 1 the network failed (no peer answered, Zenoh could not start, the
-replica listens nowhere, SCENARIO conflicts with the graph the peers hold); 2 bad usage or
-input (a flag, an endpoint, a scenario or graph file), before anything is published.
+replica listens nowhere, SCENARIO conflicts with the graph the peers hold, a peer sent
+``dump`` malformed state, ``serve``'s replica stopped merging); 2 bad usage or input (a
+flag, an endpoint, a scenario or graph file), before anything is published.
 
 Only parsing and printing live here; the replica is :class:`kg.replicated.ReplicatedGraph`.
 """
@@ -194,7 +195,14 @@ def run_serve(args) -> int:
         print(f"serving graph {args.name!r} (replica {graph.replica_id}, {len(graph.nodes())} nodes, "
               f"{len(graph.edges())} edges) on {', '.join(graph.endpoints)}; Ctrl-C or SIGTERM stops",
               file=sys.stderr, flush=True)
-        stop.wait()
+        from kg.replicated import ReplicaFailed
+
+        while not stop.wait(1.0):
+            try:
+                graph.check_health()  # a replica that stopped merging would serve stale state
+            except ReplicaFailed as exc:
+                print(f"neck kg serve: {exc}", file=sys.stderr)
+                return EXIT_FAIL
     finally:
         graph.close()
         for sig, handler in previous.items():
@@ -214,6 +222,11 @@ def run_dump(args) -> int:
         if not graph.peers():
             print(f"neck kg dump: no replica of graph {args.name!r} answered at {args.connect} "
                   f"within {args.timeout} s", file=sys.stderr)
+            return EXIT_FAIL
+        if graph.stats["rejected"]:  # what was printed would not be what the peers hold
+            print(f"neck kg dump: the peers of graph {args.name!r} at {args.connect} sent "
+                  f"{graph.stats['rejected']} malformed message(s), dropped; no dump",
+                  file=sys.stderr)
             return EXIT_FAIL
         data = graph.to_dict()
     finally:

@@ -337,8 +337,10 @@ def _run(args, scenario, cfg, neck, duration: float, graph, kg_info) -> int:
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         # The scenario's own content defines the bound, on a shared graph too.
+        # A replica whose merging thread died no longer follows its peers: end the run.
         system = AttentionSystem(graph, neck, cfg, args.policy, neck.clock, scenario=scenario,
-                                 reporters=summary_reporters())
+                                 reporters=summary_reporters(),
+                                 hooks=[lambda now: graph.check_health()] if kg_info else ())
         try:
             system.start(duration)
         except Exception as exc:

@@ -22,6 +22,6 @@ without it); opening a networked replica does: ``pip install 'neck[zenoh]'``.
 """
 
 from .config import DEFAULT_ENDPOINT, DEFAULT_NAME, from_options, write_acl
-from .graph import ReplicatedGraph
+from .graph import ReplicaFailed, ReplicatedGraph
 
-__all__ = ["ReplicatedGraph", "from_options", "write_acl", "DEFAULT_NAME", "DEFAULT_ENDPOINT"]
+__all__ = ["ReplicatedGraph", "ReplicaFailed", "from_options", "write_acl", "DEFAULT_NAME", "DEFAULT_ENDPOINT"]

@@ -26,7 +26,7 @@ from .crdt import State, edge_delta, node_delta
 from .hlc import HLC
 from .reconcile import Reconciler
 
-__all__ = ["ReplicatedGraph"]
+__all__ = ["ReplicatedGraph", "ReplicaFailed"]
 
 _MERGE = "\0merge"  # the internal op remote deltas travel through Graph._apply with
 
@@ -36,6 +36,19 @@ def _check_replica_id(value: object) -> str:
     if not isinstance(value, str) or not value or not all(c.isalnum() or c in "-_" for c in value):
         raise InvalidValue(f"a replica id is letters, digits, '-' and '_', got {value!r}", where="replica_id")
     return value
+
+
+class ReplicaFailed(RuntimeError):
+    """The replica's merging thread died (``cause``): it no longer follows its peers. Not
+    an ``OSError``: no network or port failed, and nothing is gained by retrying."""
+
+    kind = "kg_replica"
+
+    def __init__(self, replica_id: str, cause: BaseException):
+        super().__init__(f"replica {replica_id} stopped merging its peers' changes "
+                         f"({type(cause).__name__}: {cause})")
+        self.replica_id = replica_id
+        self.cause = cause
 
 
 class ReplicatedGraph(Graph):
@@ -107,6 +120,18 @@ class ReplicatedGraph(Graph):
     def peers(self) -> list[str]:
         """Replica ids of the peers whose liveliness this replica currently sees."""
         return self._replicator.peer_ids() if self._replicator else []
+
+    @property
+    def failed(self) -> BaseException | None:
+        """What stopped this replica following its peers (its merging thread died), or None.
+        Its graph still answers, from a state that no longer changes with the peers'."""
+        return self._replicator.failed if self._replicator else None
+
+    def check_health(self) -> None:
+        """Raise :class:`ReplicaFailed` if this replica no longer follows its peers."""
+        failed = self.failed
+        if failed is not None:
+            raise ReplicaFailed(self.replica_id, failed) from failed
 
     def sync(self, timeout: float | None = 5.0) -> bool:
         """Run an anti-entropy round now and wait for it (False on timeout)."""

@@ -1,29 +1,13 @@
 """Keeping a replica in step with its peers: publishing, receiving, anti-entropy.
 
-Owns :class:`Replicator`, the bridge between a :class:`kg.replicated.ReplicatedGraph`
-and its transport, and its one thread. It does not own the merge rules
-(:mod:`kg.replicated.crdt`), the view (:mod:`kg.replicated.graph`) or Zenoh
-(:mod:`kg.replicated.transport`).
-
-* **Publishing**: the graph hands over the deltas of each committed change (one
-  message per mutation or transaction); they are put from the mutating thread, after
-  the graph lock is released.
-* **Receiving**: Zenoh's callbacks only queue the payload; the replicator's thread
-  decodes and merges the messages one by one, so graph subscribers run on that
-  thread, never on Zenoh's, and see a peer's changes one by one as its own
-  subscribers did.
-* **Joining**: before the constructor returns, the replica waits (up to
-  ``join_timeout``) until it sees a peer, if it was told to connect to one, then
-  fetches the full state from every peer it reached (a query on
-  ``NAME/kg/state/*``) and merges it. Peers found later are caught up by the round
-  their liveliness token triggers.
-* **Anti-entropy**: every ``sync_interval`` seconds, and at once whenever a peer's
-  liveliness token appears (a peer started, restarted or came back after a
-  partition), the replica asks peers for their per-bucket digests and fetches the
-  elements of the buckets that differ. Merging is idempotent, so a round that races
-  with live messages does no harm; a replica that lacks data *we* hold pulls it in its
-  own round. Lost or dropped messages are therefore repaired within one interval, and a
-  healed partition within one round trip of the peer reappearing.
+:class:`Replicator` bridges a :class:`kg.replicated.ReplicatedGraph` and its transport
+and runs the replica's one thread. Zenoh's callbacks only queue what arrives; the thread
+decodes and merges messages one by one (so subscribers never run on Zenoh's threads),
+after the constructor has joined the peers' state, and runs the anti-entropy rounds. The
+rules: a message that does not decode is dropped, counted and reported at most once per
+peer per minute; the thread dying of anything else is recorded in :attr:`Replicator.failed`
+for the graph to report, never left to run on blind. How the rounds work:
+docs/design.md, "Knowledge graph".
 """
 
 from __future__ import annotations
@@ -32,13 +16,19 @@ import logging
 import queue
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 from . import codec
+from .throttle import LogThrottle
 
 __all__ = ["Replicator"]
 
 logger = logging.getLogger("kg.replicated")
+
+# A message or reply as it arrived: (origin, payload), the origin being the replica id
+# the sender's key expression names (NAME/kg/ops/<id>, NAME/kg/state/<id>).
+Arrival = tuple[str, bytes]
 
 _STOP = object()
 
@@ -57,6 +47,8 @@ class Replicator:
         self.rounds = 0
         self.repairs = 0  # rounds that found a difference and fetched buckets
         self.rejected = 0  # messages that did not decode
+        self.failed: BaseException | None = None  # what ended the thread, if not close()
+        self._throttle = LogThrottle(logger)
         self._inbox: queue.SimpleQueue = queue.SimpleQueue()
         self._thread: threading.Thread | None = None
         self._deferred: list = []  # control items taken from the inbox early (see _catch_up)
@@ -76,7 +68,7 @@ class Replicator:
                     # once the token is here the state query reaches it.
                     self._peer_seen.wait(self.join_timeout)
                 self._merge(self.transport.states(None, None, timeout=self.join_timeout))
-            self._thread = threading.Thread(target=self._run, daemon=True,
+            self._thread = threading.Thread(target=self._guarded_run, daemon=True,
                                             name=f"kg-replica-{self.graph.replica_id}")
             self._thread.start()
         except BaseException:
@@ -95,8 +87,8 @@ class Replicator:
 
     # -- the sink face (Zenoh's threads) ----------------------------------------------
 
-    def on_message(self, payload: bytes) -> None:
-        self._inbox.put(payload)
+    def on_message(self, payload: bytes, origin: str) -> None:
+        self._inbox.put(("msg", origin, payload))
 
     def on_peer(self, replica: str, alive: bool) -> None:
         with self._peers_lock:
@@ -126,11 +118,16 @@ class Replicator:
 
     def sync(self, timeout: float | None = None) -> bool:
         """Run an anti-entropy round with every peer now; False if it did not finish in time."""
-        if self._closed:
+        if self._closed or self.failed is not None:
             return False
         done = threading.Event()
         self._inbox.put(("sync", done))
-        return done.wait(timeout)
+        deadline = None if timeout is None else time.monotonic() + timeout
+        # In slices: a thread that dies meanwhile never sets the event.
+        while not done.wait(0.1 if deadline is None else max(0.0, min(0.1, deadline - time.monotonic()))):
+            if self.failed is not None or (deadline is not None and time.monotonic() >= deadline):
+                return False
+        return True
 
     # -- the thread ---------------------------------------------------------------------
 
@@ -149,6 +146,14 @@ class Replicator:
                 break
         return items
 
+    def _guarded_run(self) -> None:
+        try:
+            self._run()
+        except BaseException as exc:
+            self.failed = exc
+            logger.critical("kg replica %s: the merging thread died; this replica no longer "
+                            "follows its peers", self.graph.replica_id, exc_info=True)
+
     def _run(self) -> None:
         next_round = time.monotonic() + self.sync_interval
         while True:
@@ -157,7 +162,7 @@ class Replicator:
                 self._round(None)
                 next_round = time.monotonic() + self.sync_interval
                 continue
-            self._merge([i for i in items if isinstance(i, bytes)])
+            self._merge([(i[1], i[2]) for i in items if isinstance(i, tuple) and i[0] == "msg"])
             waiters = [i[1] for i in items if isinstance(i, tuple) and i[0] == "sync"]
             if any(i is _STOP for i in items):
                 for w in waiters:
@@ -175,43 +180,53 @@ class Replicator:
     def _catch_up(self) -> None:
         """Merge the messages that are already here (control items wait their turn)."""
         items = self._take(0.0)
-        self._merge([i for i in items if isinstance(i, bytes)])
-        self._deferred = [i for i in items if not isinstance(i, bytes)]
+        self._merge([(i[1], i[2]) for i in items if isinstance(i, tuple) and i[0] == "msg"])
+        self._deferred = [i for i in items if not (isinstance(i, tuple) and i[0] == "msg")]
 
-    def _merge(self, payloads: list[bytes]) -> None:
+    def _merge(self, arrivals: list[Arrival]) -> None:
         # Each message in its own step, as it was made at its origin.
-        for payload in payloads:
+        for origin, payload in arrivals:
             try:
                 deltas = codec.decode(payload)[1]
             except codec.CodecError as exc:
-                self.rejected += 1
-                logger.warning("kg replica %s: dropped a malformed message: %s", self.graph.replica_id, exc)
+                self._rejected(origin, exc, "message")
                 continue
             if deltas:
                 self.graph._receive(deltas)
+
+    def _rejected(self, origin: str, exc: codec.CodecError, what: str) -> None:
+        self.rejected += 1
+        self._throttle.warn(origin, f"kg replica {self.graph.replica_id}: dropped a malformed "
+                            f"{what}", exc)
 
     def _round(self, replica: str | None) -> None:
         if self._closed:
             return
         self.rounds += 1
+        for origin, payload in self._ask(self.transport.digests, replica):
+            try:
+                peer, digest = codec.decode_digest(payload)
+            except codec.CodecError as exc:
+                self._rejected(origin, exc, "digest")
+                continue
+            buckets = self.graph._diff_buckets(digest)
+            if buckets:
+                states = self._ask(self.transport.states, peer, buckets)
+                # The peer's messages sent before its reply are queued by now: merge them
+                # first, so that subscribers see those changes one by one and the state
+                # only fills in what was really missed.
+                self._catch_up()
+                if states and self.graph._diff_buckets(digest):
+                    self.repairs += 1
+                    self._merge(states)
+
+    def _ask(self, query: Callable[..., list[Arrival]], *args: Any) -> list[Arrival]:
+        """The replies of one transport query; none if the network failed (the next
+        round asks again). A failure to merge them is not caught: it is a bug."""
         try:
-            for payload in self.transport.digests(replica, timeout=self.query_timeout):
-                try:
-                    peer, digest = codec.decode_digest(payload)
-                except codec.CodecError as exc:
-                    self.rejected += 1
-                    logger.warning("kg replica %s: dropped a malformed digest: %s", self.graph.replica_id, exc)
-                    continue
-                buckets = self.graph._diff_buckets(digest)
-                if buckets:
-                    states = self.transport.states(peer, buckets, timeout=self.query_timeout)
-                    # The peer's messages sent before its reply are queued by now: merge
-                    # them first, so that subscribers see those changes one by one and
-                    # the state only fills in what was really missed.
-                    self._catch_up()
-                    if self.graph._diff_buckets(digest):
-                        self.repairs += 1
-                        self._merge(states)
-        except Exception:
+            return query(*args, timeout=self.query_timeout)
+        except Exception as exc:
             if not self._closed:
-                logger.exception("kg replica %s: anti-entropy round failed", self.graph.replica_id)
+                self._throttle.warn("the network", f"kg replica {self.graph.replica_id}: an "
+                                    "anti-entropy query failed", exc, exc_info=True)
+            return []

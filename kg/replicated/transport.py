@@ -29,6 +29,7 @@ import zenoh
 
 from ..errors import InvalidValue
 from .config import DEFAULT_ENDPOINT, check_name, free_endpoint, is_loopback
+from .throttle import LogThrottle
 
 __all__ = ["ZenohTransport", "Sink", "build_config"]
 
@@ -37,7 +38,7 @@ logger = logging.getLogger("kg.replicated")
 class Sink(Protocol):
     """What the transport reports to (called on Zenoh's threads: keep them short)."""
 
-    def on_message(self, payload: bytes) -> None: ...
+    def on_message(self, payload: bytes, origin: str) -> None: ...
     def on_peer(self, replica: str, alive: bool) -> None: ...
     def digest_reply(self) -> bytes: ...
     def state_reply(self, buckets: list[int] | None) -> bytes: ...
@@ -187,6 +188,22 @@ def _insert(conf: zenoh.Config, key: str, value: Any) -> None:
         raise InvalidValue(f"Zenoh config {key}: {exc}", where="zenoh_config") from None
 
 
+def _origin(key_expr: Any) -> str:
+    """The replica id a key expression ends with (what the sender says it is)."""
+    return str(key_expr).rsplit("/", 1)[-1]
+
+
+def _buckets(params: Any) -> list[int] | None:
+    """The buckets a state query asks for (None: everything)."""
+    text = params.get("buckets")
+    if text is None:
+        return None
+    try:
+        return [int(b) for b in text.split(",") if b]
+    except ValueError:
+        raise ValueError(f"buckets must be integers separated by commas, got {text[:80]!r}") from None
+
+
 class ZenohTransport:
     """One replica's Zenoh session (see the module docstring for keys and config)."""
 
@@ -201,6 +218,7 @@ class ZenohTransport:
                          "queries": 0, "replies": 0, "reply_bytes": 0, "served": 0}
         self._entities: list[Any] = []
         self._count_lock = threading.Lock()  # callbacks run on several Zenoh threads
+        self._throttle = LogThrottle(logger)
 
     def _count(self, name: str, nbytes: str, size: int) -> None:
         with self._count_lock:
@@ -222,24 +240,27 @@ class ZenohTransport:
         def on_sample(sample: Any) -> None:
             payload = sample.payload.to_bytes()
             self._count("samples", "sample_bytes", len(payload))
-            sink.on_message(payload)
+            sink.on_message(payload, _origin(sample.key_expr))
 
         def on_query(query: Any) -> None:
             self._count("served", "served", 0)
             params = query.parameters
+            digest = "digest" in params
             try:
-                if "digest" in params:
-                    payload = sink.digest_reply()
-                else:
-                    text = params.get("buckets")
-                    buckets = None if text is None else [int(b) for b in text.split(",") if b]
-                    payload = sink.state_reply(buckets)
+                buckets = None if digest else _buckets(params)
+            except ValueError as exc:  # a peer's malformed query: no answer, one line a minute
+                self._throttle.warn("a peer's query", f"kg replica {me}: ignored a malformed "
+                                    "query", exc)
+                return
+            try:
+                payload = sink.digest_reply() if digest else sink.state_reply(buckets)
                 query.reply(self._key("state", me), payload)
-            except Exception:
-                logger.exception("kg replica %s: answering %s failed", me, query.selector)
+            except Exception as exc:
+                self._throttle.warn("a peer's query", f"kg replica {me}: could not answer a "
+                                    "query", exc, exc_info=True)
 
         def on_alive(sample: Any) -> None:
-            replica = str(sample.key_expr).rsplit("/", 1)[-1]
+            replica = _origin(sample.key_expr)
             if replica != me:
                 sink.on_peer(replica, sample.kind == zenoh.SampleKind.PUT)
 
@@ -271,7 +292,8 @@ class ZenohTransport:
         self._publisher.put(payload)
         self._count("puts", "put_bytes", len(payload))
 
-    def _get(self, replica: str | None, parameters: str, timeout: float) -> list[bytes]:
+    def _get(self, replica: str | None, parameters: str, timeout: float) -> list[tuple[str, bytes]]:
+        """The replies to a state query: ``(origin, payload)`` each."""
         if self.session is None:
             return []
         selector = self._key("state", replica) + (f"?{parameters}" if parameters else "")
@@ -283,14 +305,14 @@ class ZenohTransport:
             if reply.ok is not None:
                 payload = reply.ok.payload.to_bytes()
                 self._count("replies", "reply_bytes", len(payload))
-                out.append(payload)
+                out.append((_origin(reply.ok.key_expr), payload))
         return out
 
-    def digests(self, replica: str | None = None, timeout: float = 2.0) -> list[bytes]:
+    def digests(self, replica: str | None = None, timeout: float = 2.0) -> list[tuple[str, bytes]]:
         return self._get(replica, "digest", timeout)
 
     def states(self, replica: str | None = None, buckets: list[int] | None = None,
-               timeout: float = 2.0) -> list[bytes]:
+               timeout: float = 2.0) -> list[tuple[str, bytes]]:
         params = "" if buckets is None else "buckets=" + ",".join(map(str, buckets))
         return self._get(replica, params, timeout)
 

@@ -141,7 +141,7 @@ def test_local_errors_are_the_plain_graph_errors(replicas):
 def test_anti_entropy_repairs_a_lost_message(replicas):
     a, b = pair(replicas, sync_interval=60.0)
     lost = []
-    b._replicator.on_message = lost.append  # b stops hearing a's puts
+    b._replicator.on_message = lambda payload, origin: lost.append(payload)  # b stops hearing a's puts
     a.add_node("robot", "robot")
     wait_for(lambda: lost)
     assert not b.has_node("robot")
@@ -152,7 +152,7 @@ def test_anti_entropy_repairs_a_lost_message(replicas):
 
 def test_the_periodic_round_converges_without_being_asked(replicas):
     a, b = pair(replicas)
-    b._replicator.on_message = lambda payload: None
+    b._replicator.on_message = lambda payload, origin: None
     a.add_node("robot", "robot")
     wait_for(lambda: b.has_node("robot"), timeout=3 * 0.5 + 2)
 
