@@ -85,7 +85,7 @@ def build_config(*, listen: Iterable[str] | str | None = None, connect: Iterable
         conf = zenoh.Config()
         for key, value in (zenoh_config or {}).items():
             _insert(conf, key, value)
-    user_listen = json.loads(conf.get_json("listen/endpoints"))
+    user_listen = _for_mode(_given(conf, "listen/endpoints"), mode)
     zero_config = listen is None and connect is None and zenoh_config is None
     _insert(conf, "mode", mode)
     if listen is not None:
@@ -114,7 +114,7 @@ def build_config(*, listen: Iterable[str] | str | None = None, connect: Iterable
         _insert(conf, "connect/endpoints", _endpoints(connect, "connect"))
         expect_peers = bool(connect)
     else:
-        expect_peers = bool(json.loads(conf.get_json("connect/endpoints")))
+        expect_peers = bool(_for_mode(json.loads(conf.get_json("connect/endpoints")), mode))
     if json.loads(conf.get_json("scouting/delay")) is None:
         # Zenoh's open() would wait up to 500 ms for peers it connects to in the
         # background; the replicator waits for its peers itself (join_timeout).
@@ -131,6 +131,19 @@ def build_config(*, listen: Iterable[str] | str | None = None, connect: Iterable
     _deny_remote_admin(conf)
     own = [e for e in listening if e != DEFAULT_ENDPOINT] + [e for e in listening if e == DEFAULT_ENDPOINT]
     return conf, own, expect_peers
+
+
+def _given(conf: zenoh.Config, key: str) -> Any:
+    """The value of ``key`` in ``conf``, or None where it is Zenoh's own default (for
+    ``listen/endpoints`` a per-mode map that would listen on every interface)."""
+    value = json.loads(conf.get_json(key))
+    return None if value == json.loads(zenoh.Config().get_json(key)) else value
+
+
+def _for_mode(endpoints: Any, mode: str) -> Any:
+    """A config's ``listen`` or ``connect`` endpoints for ``mode``: Zenoh takes a list, or a
+    map from mode (router, peer, client; its parser refuses any other key) to a list."""
+    return endpoints.get(mode) if isinstance(endpoints, dict) else endpoints
 
 
 ADMIN_RULE = "kg-no-remote-admin"
