@@ -1,4 +1,4 @@
-"""kg depends on the standard library, numpy and tomli-w only (DESIGN.md, dependencies)."""
+"""kg depends on the standard library, numpy and tomli-w only, and imports nothing of ours."""
 
 from __future__ import annotations
 
