@@ -120,7 +120,8 @@ def run(n_nodes: int, n_edges: int, deep: int, repeat: int, seed: int) -> dict[s
                   "deep_chain_links": deep},
     }
     t0 = time.perf_counter()
-    baseline = kg.graph_from_dict(g.to_dict(), kg.Graph(frame_cache=False))
+    baseline = kg.Graph(frame_cache=False)
+    kg.graph_from_dict(g.to_dict(), baseline)
     load_s = time.perf_counter() - t0
 
     tree_size = n_nodes - deep
@@ -141,7 +142,7 @@ def run(n_nodes: int, n_edges: int, deep: int, repeat: int, seed: int) -> dict[s
 
     # add_edge / remove_edge of new text edges between random existing nodes.
     rng = random.Random(seed + 1)
-    pairs = []
+    pairs: list[tuple[str, str]] = []
     while len(pairs) < repeat:
         s, t = f"n{rng.randrange(n_nodes)}", f"n{rng.randrange(n_nodes)}"
         if not g.has_edge(s, t, "bench"):
@@ -165,11 +166,11 @@ def run(n_nodes: int, n_edges: int, deep: int, repeat: int, seed: int) -> dict[s
         h.unsubscribe()
 
     # remove_node of random text-only nodes' worth of edges: take random tree leaves.
-    victims = rng.sample(range(tree_size // 2, tree_size - 2), min(repeat // 10, tree_size // 4))
-    victims = [f"n{i}" for i in victims if f"n{i}" not in short2 + short3 + moving]
+    picks = rng.sample(range(tree_size // 2, tree_size - 2), min(repeat // 10, tree_size // 4))
+    victims = [f"n{i}" for i in picks if f"n{i}" not in short2 + short3 + moving]
     degree = statistics.fmean(len(g.edges(source=v)) + len(g.edges(target=v)) for v in victims)
-    it = iter(victims)
-    m["remove_node"] = per_call(lambda: g.remove_node(next(it)), len(victims))
+    names = iter(victims)
+    m["remove_node"] = per_call(lambda: g.remove_node(next(names)), len(victims))
     m["remove_node_mean_edges"] = degree
     results["mutations_us"] = m
 
@@ -184,12 +185,20 @@ def run(n_nodes: int, n_edges: int, deep: int, repeat: int, seed: int) -> dict[s
         pose = g.get_transform(*edge)
         for graph, label in ((g, "cached"), (baseline, "uncached_baseline")):
             graph.transform(*pair)  # warm
-            lookups[f"{name}.{label}"] = per_call(lambda graph=graph, pair=pair: graph.transform(*pair), repeat * 5)
 
-        def move(i: int, graph: kg.Graph = g, edge=edge, pose=pose) -> None:
+            def lookup(graph: kg.Graph = graph, pair: tuple[str, str] = pair) -> np.ndarray:
+                return graph.transform(*pair)
+
+            lookups[f"{name}.{label}"] = per_call(lookup, repeat * 5)
+
+        def move(i: int, graph: kg.Graph = g, edge: tuple[str, str] = edge,
+                 pose: kg.Pose = pose) -> None:
             graph.set_transform(*edge, xyz=(pose.xyz[0] + (i % 2) * 1e-3, *pose.xyz[1:]), rpy=pose.rpy)
 
-        lookups[f"{name}.after_update"] = single_calls(move, lambda pair=pair: g.transform(*pair), repeat)
+        def lookup_cached(pair: tuple[str, str] = pair) -> np.ndarray:
+            return g.transform(*pair)
+
+        lookups[f"{name}.after_update"] = single_calls(move, lookup_cached, repeat)
         baseline.set_transform(*edge, pose=g.get_transform(*edge))
     results["transform_us"] = lookups
 

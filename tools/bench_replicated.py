@@ -31,6 +31,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -156,22 +157,24 @@ class Proc:
         self.started = time.time()
         self.p = subprocess.Popen([sys.executable, __file__, "--worker", *args], stdin=subprocess.PIPE,
                                   stdout=subprocess.PIPE, text=True, cwd=ROOT)
+        assert self.p.stdin is not None and self.p.stdout is not None
+        self.stdin, self.stdout = self.p.stdin, self.p.stdout
         self.hello = self.read(60)
         self.startup_s = time.time() - self.started
 
     def read(self, timeout: float = 120) -> dict:
         sel = selectors.DefaultSelector()
-        sel.register(self.p.stdout, selectors.EVENT_READ)
+        sel.register(self.stdout, selectors.EVENT_READ)
         if not sel.select(timeout):
             raise TimeoutError("worker did not answer")
-        line = self.p.stdout.readline()
+        line = self.stdout.readline()
         if not line:
             raise RuntimeError(f"worker exited with {self.p.wait()}")
         return json.loads(line)
 
     def send(self, **cmd: Any) -> None:
-        self.p.stdin.write(json.dumps(cmd) + "\n")
-        self.p.stdin.flush()
+        self.stdin.write(json.dumps(cmd) + "\n")
+        self.stdin.flush()
 
     def ask(self, **cmd: Any) -> dict:
         self.send(**cmd)
@@ -215,8 +218,8 @@ def bench_mesh(n: int, seed: int, sync_interval: float) -> dict[str, Any]:
     try:
         for i, port in enumerate(ports):
             args = ["--listen", f"tcp/127.0.0.1:{port}", "--sync-interval", str(sync_interval)]
-            for p in ports[:i]:
-                args += ["--connect", f"tcp/127.0.0.1:{p}"]
+            for other in ports[:i]:
+                args += ["--connect", f"tcp/127.0.0.1:{other}"]
             procs.append(Proc(*args))
         shares = [n - 2 * (n // 3), n // 3, n // 3]
         for i, (p, k) in enumerate(zip(procs, shares)):
@@ -286,8 +289,10 @@ def baselines(n: int, n_edges: int, seed: int) -> dict[str, Any]:
     for i, k in enumerate([n - 2 * (n // 3), n // 3, n // 3]):
         work += mixed_mutations(k, seed + i, f"w{i}_")
     out: dict[str, Any] = {"mutations": len(work), "edges": n_edges}
-    for label, make in (("graph_mutations_s", kg.Graph),
-                        ("detached_replica_mutations_s", lambda: ReplicatedGraph(detached=True))):
+    makers: tuple[tuple[str, Callable[[], kg.Graph]], ...] = (
+        ("graph_mutations_s", kg.Graph),
+        ("detached_replica_mutations_s", lambda: ReplicatedGraph(detached=True)))
+    for label, make in makers:
         g = make()
         t0 = time.perf_counter()
         for m in work:
@@ -321,7 +326,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.worker:
         return worker(args)
-    result = {
+    result: dict[str, Any] = {
         "python": platform.python_version(),
         "machine": platform.machine(),
         "mesh": bench_mesh(args.mutations, args.seed, args.sync_interval),
