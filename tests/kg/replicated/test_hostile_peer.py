@@ -28,7 +28,7 @@ from kg.replicated import ReplicaFailed, ReplicatedGraph
 from neck_cli.main import main
 
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
-SCENARIO = str(ROOT / "attention" / "scenarios" / "exp1.toml")
+SCENARIO = str(ROOT / "attention" / "trials" / "scenarios" / "exp1.toml")
 
 NESTED = b'{"v": 1, "r": "evil", "d": [' + b"[" * 100_000 + b"]" * 100_000 + b"]}"
 HUGE_POSE = (b'{"v": 1, "r": "evil", "d": [["e", ["a", "b", "transform", null], null, '
