@@ -95,6 +95,29 @@ def dumps_head(cfg: HeadConfig, record: dict) -> str:
     return text
 
 
+def check_writable(path: str | os.PathLike) -> None:
+    """``ConfigError`` (bad input) unless ``save_head`` can write ``path``: checked before a
+    procedure moves anything, so no calibration is lost to a file it cannot write. The
+    test is a real one: a temporary file is created beside it and removed."""
+    import tempfile
+
+    p = Path(path)
+    parent = p.parent if str(p.parent) else Path(".")
+    if p.exists() and not p.is_file():
+        raise ConfigError(f"{p} is not a regular file: give the path of a head file to write",
+                          path=str(p))
+    if not parent.is_dir():
+        raise ConfigError(f"cannot write {p}: the directory {parent} does not exist",
+                          path=str(p))
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".check", dir=parent)
+    except OSError as e:
+        raise ConfigError(f"cannot write {p}: {e.strerror or e} (in {parent}); choose a "
+                          "writable place", path=str(p)) from None
+    os.close(fd)
+    os.unlink(tmp)
+
+
 def save_head(cfg: HeadConfig, record: dict, path: str | os.PathLike) -> Path | None:
     """Write atomically; the previous file (if any) becomes ``FILE.bak``. Returns its path."""
     return atomic_write_text(path, dumps_head(cfg, record), backup=True)

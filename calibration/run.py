@@ -10,7 +10,7 @@ from dataclasses import dataclass, replace
 from neck_driver.bus import DynamixelBus, ServoInfo
 from neck_driver.clock import Clock
 from neck_driver.config import JOINTS, BusConfig, HeadConfig
-from neck_driver.control_table import MODELS
+from neck_driver.control_table import MODELS, Reg
 from neck_driver.units import RAD_S_PER_VELOCITY_UNIT
 
 from . import record as rec
@@ -18,6 +18,7 @@ from .direction import assumed
 from .errors import CalibrationError
 from .interaction import Interaction, Progress
 from .ranges import DEFAULT_MARGIN_DEG, ProbeSettings, RangeResult, probe_range
+from .servo_io import head_ios, preserved
 from .setup import FoundServo, check_models, find_servos, setup_found
 from .timing import measure_timing
 from .verify import Check, verify_head
@@ -58,6 +59,14 @@ def with_servos(cfg: HeadConfig, servos: dict[str, FoundServo], baud: int) -> He
     return replace(cfg, bus=bus, pan=new["pan"], tilt=new["tilt"])
 
 
+def eeprom_settings(table) -> tuple[Reg, ...]:
+    """The EEPROM registers a calibration may change: every writable one but the bus
+    identity (ID, Baud Rate, Protocol Type), which setup owns."""
+    return tuple(r.reg for r in sorted(table, key=lambda r: r.address)
+                 if r.eeprom and r.writable
+                 and r.reg not in (Reg.ID, Reg.BAUD_RATE, Reg.PROTOCOL_TYPE))
+
+
 def calibrate_all(bus: DynamixelBus, ia: Interaction, clock: Clock, *, template: HeadConfig,
                   margin_deg: float = DEFAULT_MARGIN_DEG, baud: int | None = None,
                   settings: ProbeSettings | None = None) -> Calibrated:
@@ -88,23 +97,33 @@ def calibrate_all(bus: DynamixelBus, ia: Interaction, clock: Clock, *, template:
         rec.stamp(record, "servo", servo_record(setup.servos[name], baud), name)
     cfg = with_servos(template, setup.servos, baud)
 
-    zero = calibrate_zero(bus, cfg, ia, clock)
-    cfg = zero.apply(cfg)
-    direction = assumed(cfg)
-    ranges = probe_range(bus, cfg, ia, clock, margin_deg=margin_deg, settings=settings)
-    cfg = ranges.apply(cfg)
-    timing = measure_timing(bus, cfg, ia, clock)
-    cfg = timing.apply(cfg)
-    for name in JOINTS:
-        rec.stamp(record, "zero", zero.joints[name].record(), name)
-        rec.stamp(record, "direction", direction.joints[name].record(), name)
-        rec.stamp(record, "range", ranges.joints[name].record(), name)
-        rec.stamp(record, "timing", timing.joints[name].record(), name)
-    ia.report(Progress(STEP, "verifying the head against the new configuration"))
-    checks = verify_head(bus, cfg, record, clock, ia, check_timing=False)
-    rec.stamp(record, "verify", {"ok": all(c.ok for c in checks),
-                                 "checks": len(checks),
-                                 "failed": [c.message for c in checks if not c.ok]})
+    ios = head_ios(bus, cfg, clock)
+    kept = eeprom_settings(ios["pan"].table)
+    # The steps below write EEPROM as they go (zero: Homing Offset and limits, range:
+    # limits, timing: the file's settings). Until the last of them succeeded none of it
+    # is kept: an error or a signal puts every EEPROM setting back as setup left it.
+    with preserved(list(ios.values()), kept) as saved:
+        zero = calibrate_zero(bus, cfg, ia, clock)
+        cfg = zero.apply(cfg)
+        direction = assumed(cfg)
+        ranges = probe_range(bus, cfg, ia, clock, margin_deg=margin_deg, settings=settings)
+        cfg = ranges.apply(cfg)
+        timing = measure_timing(bus, cfg, ia, clock)
+        cfg = timing.apply(cfg)
+        for name in JOINTS:
+            rec.stamp(record, "zero", zero.joints[name].record(), name)
+            rec.stamp(record, "direction", direction.joints[name].record(), name)
+            rec.stamp(record, "range", ranges.joints[name].record(), name)
+            rec.stamp(record, "timing", timing.joints[name].record(), name)
+        ia.report(Progress(STEP, "verifying the head against the new configuration"))
+        checks = verify_head(bus, cfg, record, clock, ia, check_timing=False)
+        rec.stamp(record, "verify", {"ok": all(c.ok for c in checks),
+                                     "checks": len(checks),
+                                     "failed": [c.message for c in checks if not c.ok]})
+        if all(c.ok for c in checks):   # else no file is written: the servos go back too
+            for snap in saved.values():
+                for reg in kept:
+                    snap.pop(reg)
     return Calibrated(cfg, record, checks, ranges)
 
 

@@ -150,23 +150,31 @@ class ServoIO:
         out[Reg.TORQUE_ENABLE] = self.read(Reg.TORQUE_ENABLE)
         return out
 
-    def restore(self, snap: Mapping[Reg, int]) -> None:
-        """Stop, then put ``snap`` back: EEPROM (torque off), RAM, then torque as it was."""
+    def restore(self, snap: Mapping[Reg, int]) -> dict[Reg, tuple[int, int]]:
+        """Stop, then put ``snap`` back: EEPROM (torque off), RAM, then torque as it was.
+        Returns {reg: (found, restored)} of what differed (Torque Enable included)."""
         table = self.table
-        if self.torque_enabled():
+        torque = self.read(Reg.TORQUE_ENABLE)
+        if torque:
             self.hold()   # a joint interrupted mid-move must not go on to its old goal
-        eeprom = {r: v for r, v in snap.items() if table[r].eeprom}
-        changed = {r: v for r, v in eeprom.items() if self.read(r) != v}
-        if changed:
-            self.write_eeprom(changed)
-        for reg, value in snap.items():
-            if not table[reg].eeprom and reg is not Reg.TORQUE_ENABLE:
+        found = {r: self.read(r) for r in snap if r is not Reg.TORQUE_ENABLE}
+        changed = {r: v for r, v in snap.items()
+                   if r is not Reg.TORQUE_ENABLE and found[r] != v}
+        eeprom = {r: v for r, v in changed.items() if table[r].eeprom}
+        if eeprom:
+            self.write_eeprom(eeprom)
+        for reg, value in changed.items():
+            if not table[reg].eeprom:
                 self.bus.write(self.id, reg, value)
-        if snap.get(Reg.TORQUE_ENABLE):
-            if not self.bus.alerts.get(self.id):
-                self.torque_on()
-        else:
+        restored = {r: (found[r], v) for r, v in changed.items()}
+        wanted = 1 if snap.get(Reg.TORQUE_ENABLE) else 0
+        if wanted and not self.bus.alerts.get(self.id):
+            self.torque_on()
+        elif not wanted:
             self.torque_off()
+        if wanted != torque and not (wanted and self.bus.alerts.get(self.id)):
+            restored[Reg.TORQUE_ENABLE] = (torque, wanted)
+        return restored
 
 
 def shielded(steps: Iterable[Callable[[], None]], clock: Clock,
@@ -205,7 +213,9 @@ def shielded(steps: Iterable[Callable[[], None]], clock: Clock,
 def preserved(ios: Sequence[ServoIO], regs: Sequence[Reg]) -> Iterator[dict[ServoIO, dict]]:
     """Snapshot ``regs`` (and torque) of every servo; restore them however the block ends.
 
-    If the restore itself fails, the error says so: on a clean exit it is raised as a
+    A block that raised carries what its restore put back in ``exc.restored``
+    ({joint: {reg: (found, restored)}}, merged over nested blocks: ``restored_of``). If
+    the restore itself fails, the error says so: on a clean exit it is raised as a
     ``CalibrationError``; when the block already raised, a note is added to that error.
     """
     snaps: dict[ServoIO, dict] = {}
@@ -214,17 +224,44 @@ def preserved(ios: Sequence[ServoIO], regs: Sequence[Reg]) -> Iterator[dict[Serv
             snaps[io] = io.snapshot(regs)
         yield snaps
     except BaseException as exc:
-        failed = shielded([_restorer(io, s) for io, s in snaps.items()], ios[0].clock)
+        done: dict[str, dict[Reg, tuple[int, int]]] = {}
+        failed = shielded([_restorer(io, s, done) for io, s in snaps.items()], ios[0].clock)
+        _merge_restored(exc, done)
         if failed:
             _add_note(exc, "restoring the servos failed too: "
                       + "; ".join(str(e) for e in failed)
                       + " - check them with `neck calibrate verify`")
         raise
     else:
-        failed = shielded([_restorer(io, s) for io, s in snaps.items()], ios[0].clock)
+        failed = shielded([_restorer(io, s, {}) for io, s in snaps.items()], ios[0].clock)
         if failed:
             raise CalibrationError("could not restore the servo settings: "
                                    + "; ".join(str(e) for e in failed)) from failed[0]
+
+
+def restored_of(exc: BaseException) -> dict[str, dict[Reg, tuple[int, int]]]:
+    """{joint: {reg: (found, restored)}} the restores ``exc`` passed through put back
+    (every joint they restored, an empty table where nothing had changed)."""
+    return getattr(exc, "restored", None) or {}
+
+
+def _merge_restored(exc: BaseException, done: Mapping[str, Mapping[Reg, tuple[int, int]]]
+                    ) -> None:
+    """Add an outer restore's changes to those of the inner ones (which ran first): a
+    register restored twice counts from what the first found to what the last wrote."""
+    merged = {j: dict(regs) for j, regs in restored_of(exc).items()}
+    for joint, regs in done.items():
+        into = merged.setdefault(joint, {})
+        for reg, (found, value) in regs.items():
+            first = into[reg][0] if reg in into else found
+            if first == value:
+                into.pop(reg, None)
+            else:
+                into[reg] = (first, value)
+    try:
+        exc.restored = merged  # type: ignore[attr-defined]
+    except AttributeError:
+        pass  # an exception type without a __dict__: the restores still ran
 
 
 def _add_note(exc: BaseException, note: str) -> None:
@@ -234,8 +271,11 @@ def _add_note(exc: BaseException, note: str) -> None:
         setattr(exc, "__notes__", [*getattr(exc, "__notes__", ()), note])  # noqa: B010
 
 
-def _restorer(io: ServoIO, snap: Mapping[Reg, int]) -> Callable[[], None]:
-    return lambda: io.restore(snap)
+def _restorer(io: ServoIO, snap: Mapping[Reg, int],
+              into: dict[str, dict[Reg, tuple[int, int]]]) -> Callable[[], None]:
+    def step() -> None:
+        into[io.joint] = io.restore(snap)
+    return step
 
 
 def connect_head(bus: DynamixelBus, cfg: HeadConfig) -> dict[str, ServoInfo]:

@@ -8,10 +8,12 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable
 
+from calibration.servo_io import restored_of
 from neck_cli.calibrate_summary import wrote_line
 from neck_cli.calibrate_terminal import TerminalInteraction
 from neck_cli.common import need_port
 from neck_cli.exits import EXIT_OK, EXIT_USAGE, guard
+from neck_cli.signals import interrupt_name
 
 
 def err(step: str, message: str) -> None:
@@ -20,8 +22,9 @@ def err(step: str, message: str) -> None:
 
 def guarded(step: str, body: Callable[[], int]) -> int:
     """``body()`` under the command line's guard, in a calibration step's words: "no" and
-    Ctrl-C say the file was not changed; a bad input is reported as it is, a failure with
-    its type and notes."""
+    an interruption (Ctrl-C, SIGTERM, SIGHUP) say the file was not changed and what the
+    restore put back; a bad input is reported as it is, a failure with its type and
+    notes."""
     from calibration import Aborted
     from neck_driver.errors import ConfigError, LimitError
 
@@ -34,13 +37,24 @@ def guarded(step: str, body: Callable[[], int]) -> int:
             err(step, f"{type(e).__name__}: {e}")
             for note in getattr(e, "__notes__", ()):
                 err(step, note)
+        if restored_of(e):
+            err(step, restored_line(e))
 
-    def interrupted() -> None:
+    def interrupted(e: BaseException) -> None:
         print(file=sys.stderr)
-        err(step, "interrupted: the servos were restored (torque as it was found) and the "
-                  "file was not changed")
+        err(step, f"interrupted by {interrupt_name(e)}: the head was stopped; "
+                  f"{restored_line(e)}; the file was not changed")
+        for note in getattr(e, "__notes__", ()):
+            err(step, note)
 
     return guard(body, report, interrupted)
+
+
+def restored_line(e: BaseException) -> str:
+    """What the restores an error or interruption passed through put back, per joint."""
+    from neck_cli.calibrate_summary import restored_text
+
+    return restored_text(restored_of(e))
 
 
 def open_bus(url: str, cfg):
@@ -51,7 +65,7 @@ def open_bus(url: str, cfg):
     return bus, bus.clock
 
 
-def step_session(args, step: str, work) -> int:
+def step_session(args, step: str, work, *, writes: bool = True) -> int:
     """Load FILE, open the bus, run ``work(bus, cfg, record, ia, clock) -> (cfg, record)``
     or ``(cfg, record, last_lines)``, write FILE back when it returns, say so, then print
     ``last_lines`` (warnings that end the summary)."""
@@ -65,6 +79,8 @@ def step_session(args, step: str, work) -> int:
                       f"--port URL --config {args.config}` (or `neck config --default`)")
             return EXIT_USAGE
         cfg, record = rec.load_head(args.config)
+        if writes:   # the step writes it back: known before anything moves
+            rec.check_writable(args.config)
         bus, clock = open_bus(url, cfg)
         try:
             out = work(bus, cfg, dict(record) or rec.new_record(), TerminalInteraction(), clock)

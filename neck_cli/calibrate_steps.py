@@ -25,6 +25,8 @@ def run_setup(args) -> int:
 
     def body() -> int:
         template = record = None
+        if args.config is not None:
+            rec.check_writable(args.config)
         if args.config is not None and args.config.exists():
             template, record = rec.load_head(args.config)
         models = [template.pan.model, template.tilt.model] if template else None
@@ -123,7 +125,7 @@ def run_verify(args) -> int:
         print(say.verdict_line(checks))
         return None
 
-    code = step_session(args, "verify", work)
+    code = step_session(args, "verify", work, writes=False)
     return code if code != EXIT_OK else (EXIT_OK if state["ok"] else EXIT_FAIL)
 
 
@@ -148,6 +150,7 @@ def run_all(args) -> int:
         from neck_driver.config import default_config
 
         path = args.all_output
+        rec.check_writable(path)   # before anything moves: exit 2 if it cannot be written
         template = rec.load_head(path)[0] if path.exists() else default_config()
         if not TerminalInteraction(yes=args.all_yes).confirm(
                 "The whole calibration runs now: the head's present pose becomes its zero, "
@@ -166,7 +169,8 @@ def run_all(args) -> int:
             if not c.ok:
                 print(say.check_line(c))
         if not result.ok:
-            err("", f"verification failed; {path} was not written")
+            err("", f"verification failed; {path} was not written, and the servos' EEPROM "
+                    "settings were put back as setup left them")
             return EXIT_FAIL
         backup = rec.save_head(result.config, result.record, path)
         for name in ("pan", "tilt"):

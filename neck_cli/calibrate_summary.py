@@ -84,3 +84,25 @@ def no_stop_warnings(result, url: str, config, margin_deg: float | None = None) 
             f"cables allow that travel (nothing else may stop the head there), or record "
             f"the range by hand: `{manual}`")
     return lines
+
+
+def restored_text(restored) -> str:
+    """``{joint: {reg: (found, restored)}}`` in words: each register as found -> as put
+    back, torque as it ends; "nothing to restore" when no restore ran."""
+    from neck_driver.control_table import Reg
+
+    if not restored:
+        return "nothing had been changed on the servos"
+    parts = []
+    for joint, regs in restored.items():
+        if not regs:
+            parts.append(f"{joint}: nothing had changed")
+            continue
+        words = []
+        for reg, (found, value) in regs.items():
+            if reg is Reg.TORQUE_ENABLE:
+                words.append(f"torque {'on' if value else 'off'} as it was found")
+            else:
+                words.append(f"{reg.value} {found} -> {value}")
+        parts.append(f"{joint}: " + ", ".join(words))
+    return "restored " + "; ".join(parts)

@@ -2,7 +2,8 @@
 ``config`` are ``driver_doctor`` and ``driver_config``). Contracts::
 
     neck scan    --port URL [--baud BAUD | --all-bauds] [--json]
-    neck look    --port URL --pan RAD --tilt RAD [--config FILE] [--wait] [--json]
+    neck look    --port URL [--pan A] [--tilt A] [--deg] [--velocity V | --duration S]
+                 [--config FILE] [--wait] [--recover] [--json]
     neck monitor --port URL [--config FILE] [--once] [--json]
     neck doctor  --port URL [--config FILE] [--strict]
     neck config  --default | --check FILE | --apply --port URL [--config FILE]
@@ -21,6 +22,8 @@ from neck_cli.driver_config import cmd_config
 from neck_cli.driver_doctor import cmd_doctor
 from neck_cli.driver_session import err, head_config
 from neck_cli.exits import EXIT_FAIL, EXIT_OK
+from neck_cli.hints import reboot_hint
+from neck_cli.signals import finish, note
 
 
 def _add_config(p: argparse.ArgumentParser) -> None:
@@ -39,14 +42,34 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print a JSON list")
     p.set_defaults(func=cmd_scan, _parser=p)
 
-    p = subparsers.add_parser("look", help="move the head to a pan/tilt pose",
-                              description="Move both joints (radians: pan + left, tilt + up).")
+    p = subparsers.add_parser(
+        "look", help="move the head to a pan/tilt pose",
+        description="Move the head: pan + left, tilt + up, in radians (or degrees with "
+                    "--deg). A joint not given keeps its present position. With --wait "
+                    "the command returns once the head is still and fails (exit 1) when a "
+                    "joint stopped short of its goal; Ctrl-C, SIGTERM or SIGHUP then stop "
+                    "the head where it is.")
     add_port_option(p)
-    p.add_argument("--pan", required=True, metavar="RAD")
-    p.add_argument("--tilt", required=True, metavar="RAD")
+    p.add_argument("--pan", metavar="ANGLE",
+                   help="pan target (rad, or deg with --deg; + left); default: where it is")
+    p.add_argument("--tilt", metavar="ANGLE",
+                   help="tilt target (rad, or deg with --deg; + up); default: where it is")
+    p.add_argument("--deg", action="store_true",
+                   help="--pan, --tilt and --velocity are in degrees (and deg/s)")
+    speed = p.add_mutually_exclusive_group()
+    speed.add_argument("--velocity", metavar="V",
+                       help="peak speed of the longer move, rad/s (deg/s with --deg); "
+                            "default and maximum: the head file's max_velocity")
+    speed.add_argument("--duration", metavar="S",
+                       help="seconds the move should take (both joints arrive together)")
     _add_config(p)
-    p.add_argument("--wait", action="store_true", help="return when arrived; print the state")
-    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--wait", action="store_true",
+                   help="return when the head is still; print its state; exit 1 if a joint "
+                        "stopped short of its goal (an obstacle, a hard stop, an alert)")
+    p.add_argument("--recover", action="store_true",
+                   help="first reboot a servo with a latched alert (overload, ...), which "
+                        "clears it, then move")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(func=cmd_look, _parser=p)
 
     p = subparsers.add_parser("monitor", help="show the live state of the head",
@@ -144,43 +167,128 @@ def cmd_scan(args) -> int:
 
 # -- look ---------------------------------------------------------------------------------------
 
-def _target(name: str, text: str, lo: float, hi: float) -> float:
+ARRIVED_RAD = 0.01      # within this of its goal a joint has arrived (about 6 ticks)
+PUSHING_LOAD = 0.5      # a joint short of its goal at this load is pushing against something
+
+
+def _angle(name: str, text: str | None, deg: bool, lo: float, hi: float) -> float | None:
+    """``--pan``/``--tilt`` in radians, None when not given; ``LimitError`` (exit 2) for a
+    text that is not a number inside the joint's range."""
     from neck_driver.errors import LimitError
+    if text is None:
+        return None
     try:
         value = float(text)
     except (TypeError, ValueError):  # argparse hands ``--pan=--`` over as [] (CPython 3.11)
         value = None
-    if value is None or not math.isfinite(value) or not lo <= value <= hi:
-        raise LimitError(f"{name} target {text!r} must be a number of radians in the {name} "
-                         f"range [{lo:g}, {hi:g}]", joint=name, value=value, allowed=(lo, hi))
-    return value
+    rad = None if value is None else (math.radians(value) if deg else value)
+    if rad is None or not math.isfinite(rad) or not lo <= rad <= hi:
+        unit, a, b = ("degrees", math.degrees(lo), math.degrees(hi)) if deg else \
+            ("radians", lo, hi)
+        raise LimitError(f"--{name} {text!r} must be a number of {unit} in the {name} range "
+                         f"[{a:g}, {b:g}]", joint=name, value=value, allowed=(a, b))
+    return rad
+
+
+def _positive(flag: str, text: str | None, scale: float = 1.0) -> float | None:
+    from neck_driver.errors import LimitError
+    if text is None:
+        return None
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise LimitError(f"{flag} {text!r} must be a positive number", value=None)
+    return value * scale
+
+
+def stopped_short(st, goals: dict[str, float]) -> list[dict]:
+    """The joints of ``st`` that came to rest away from their goals, with why: an alert,
+    or pushing (load at or above PUSHING_LOAD: a hard stop or an obstacle)."""
+    out = []
+    for name, goal in goals.items():
+        j = st.joint(name)
+        if abs(j.position - goal) <= ARRIVED_RAD and not j.hardware_error:
+            continue
+        if j.hardware_error:
+            why = f"alert: {', '.join(j.alerts)} (torque is off)"
+        elif abs(j.load) >= PUSHING_LOAD:
+            why = (f"pushing at {100 * abs(j.load):.0f} % load: a hard stop or an obstacle "
+                   "is in the way")
+        else:
+            why = f"held short at {100 * abs(j.load):.0f} % load"
+        out.append({"joint": name, "position": j.position, "goal": goal,
+                    "load": j.load, "hardware_error": j.hardware_error, "reason": why})
+    return out
 
 
 def cmd_look(args) -> int:
     url = need_port(args)
     cfg = head_config(args)
-    # Validate both targets before the port is even opened: nothing moves on bad input.
-    pan = _target("pan", args.pan, cfg.pan.min, cfg.pan.max)
-    tilt = _target("tilt", args.tilt, cfg.tilt.min, cfg.tilt.max)
+    if args.pan is None and args.tilt is None:
+        args._parser.error("give --pan, --tilt or both (a joint not given stays where it is)")
+    # Every value is checked before the port is even opened: nothing moves on bad input.
+    pan = _angle("pan", args.pan, args.deg, cfg.pan.min, cfg.pan.max)
+    tilt = _angle("tilt", args.tilt, args.deg, cfg.tilt.min, cfg.tilt.max)
+    velocity = _positive("--velocity", args.velocity,
+                         math.radians(1.0) if args.deg else 1.0)
+    duration = _positive("--duration", args.duration)
     with connect_neck(url, cfg) as neck:
+        if args.recover:
+            for name, flags in neck.recover().items():
+                from neck_driver.errors import decode_hardware_error
+                err("look", f"{name} (ID {cfg.joint(name).id}): cleared "
+                            f"{', '.join(decode_hardware_error(flags))} by a reboot")
+        if pan is None or tilt is None:
+            here = neck.state()
+            pan = _clamped(cfg.pan, here.pan.position) if pan is None else pan
+            tilt = _clamped(cfg.tilt, here.tilt.position) if tilt is None else tilt
         start = neck.clock.now()
-        arrival = neck.move_to(pan, tilt)
-        if args.wait:
-            st = neck.wait(timeout=arrival - start + 5.0)
+        arrival = neck.move_to(pan, tilt, velocity=velocity, duration=duration)
+        if not args.wait:
             if args.json:
-                print(json.dumps(state_json(st)))
+                print(json.dumps({"pan": pan, "tilt": tilt, "arrival_s": arrival - start}))
             else:
-                print("\n".join(_state_lines(st)))
-            if st.moving:
-                err("look", "the head has not settled 5 s after its predicted arrival")
-                return EXIT_FAIL
+                print(f"moving to pan {pan:+.3f} rad, tilt {tilt:+.3f} rad; "
+                      f"arrives in {arrival - start:.3f} s")
             return EXIT_OK
+        try:
+            st = neck.wait(timeout=arrival - start + 5.0)
+        except KeyboardInterrupt as exc:
+            held = finish(neck.stop)
+            note(exc, "the head was stopped: " + _pose_text(held))
+            raise
+        short = stopped_short(st, {"pan": pan, "tilt": tilt})
+        if short:
+            finish(neck.stop)   # no more pushing: hold where it came to rest
         if args.json:
-            print(json.dumps({"pan": pan, "tilt": tilt, "arrival_s": arrival - start}))
+            print(json.dumps({**state_json(st), "goal": {"pan": pan, "tilt": tilt},
+                              "arrived": not short and not st.moving, "short": short}))
         else:
-            print(f"moving to pan {pan:+.3f} rad, tilt {tilt:+.3f} rad; "
-                  f"arrives in {arrival - start:.3f} s")
-    return EXIT_OK
+            print("\n".join(_state_lines(st)))
+        for s in short:
+            err("look", f"{s['joint']} stopped at {s['position']:+.3f} rad "
+                        f"({math.degrees(s['position']):+.1f} deg), short of its goal "
+                        f"{s['goal']:+.3f} rad ({math.degrees(s['goal']):+.1f} deg): "
+                        f"{s['reason']}; it now holds there")
+            if s["hardware_error"]:
+                err("look", reboot_hint(args, cfg.joint(s["joint"]).id))
+        if short:
+            return EXIT_FAIL
+        if st.moving:
+            err("look", "the head has not settled 5 s after its predicted arrival")
+            return EXIT_FAIL
+        return EXIT_OK
+
+
+def _clamped(j, position: float) -> float:
+    return min(max(position, j.min), j.max)
+
+
+def _pose_text(st) -> str:
+    return ", ".join(f"{n} {st.joint(n).position:+.3f} rad "
+                     f"({math.degrees(st.joint(n).position):+.1f} deg)" for n in ("pan", "tilt"))
 
 
 # -- monitor ------------------------------------------------------------------------------------
@@ -189,17 +297,13 @@ def cmd_monitor(args) -> int:
     url = need_port(args)
     cfg = head_config(args)
     with connect_neck(url, cfg, apply=False, torque=False) as neck:
-        try:
-            while True:
-                st = neck.state()
-                if args.json:
-                    print(json.dumps(state_json(st)), flush=True)
-                else:
-                    print("\n".join(_state_lines(st)) + ("" if args.once else "\n"),
-                          flush=True)
-                if args.once:
-                    return EXIT_OK
-                neck.clock.sleep(0.1)
-        except KeyboardInterrupt:
-            return EXIT_OK
-
+        # Ctrl-C is the way to end it: the guard makes it exit 130 (128 + SIGINT).
+        while True:
+            st = neck.state()
+            if args.json:
+                print(json.dumps(state_json(st)), flush=True)
+            else:
+                print("\n".join(_state_lines(st)) + ("" if args.once else "\n"), flush=True)
+            if args.once:
+                return EXIT_OK
+            neck.clock.sleep(0.1)

@@ -53,6 +53,7 @@ def cmd_doctor(args) -> int:
     from neck_driver.bus import SDK_BAUDS, DynamixelBus
     from neck_driver.errors import NeckError, PortError, ServoTimeout
     cfg = head_config(args)
+    record = (cfg.calibration or {}) if args.config else {}
     rep = _Report()
     try:
         bus = DynamixelBus.open(url, baud=cfg.bus.baud, latency_ms=cfg.bus.latency_ms,
@@ -110,7 +111,8 @@ def cmd_doctor(args) -> int:
             else:
                 rep.ok(f"{name} servo", f"ID {sid} {s.model}, firmware {s.firmware}")
         if not rep.failed:
-            _doctor_servos(bus, cfg, rep, args.strict, _apply_fix(url, args.config))
+            _doctor_servos(bus, cfg, rep, args.strict, _apply_fix(url, args.config),
+                           _recorded_eeprom(record), url, args.config)
     except ServoTimeout as e:
         rep.fail("bus", str(e), "check the cable, power and baud rate")
     except NeckError as e:
@@ -121,21 +123,52 @@ def cmd_doctor(args) -> int:
     return EXIT_OK if not rep.failed else EXIT_FAIL
 
 
-def _doctor_servos(bus, cfg, rep: _Report, strict: bool, apply_fix: str) -> None:
+def _recorded_eeprom(record: dict) -> dict[str, dict]:
+    """{joint: {Reg: value}} of the EEPROM values the file's calibration record implies and
+    the configuration itself does not hold: the Homing Offset its zero step wrote."""
+    from neck_driver.control_table import Reg
+
+    out: dict[str, dict] = {}
+    for name in ("pan", "tilt"):
+        zero = (record.get(name) or {}).get("zero") or {}
+        if isinstance(zero.get("homing_offset"), int):
+            out[name] = {Reg.HOMING_OFFSET: zero["homing_offset"]}
+    return out
+
+
+def _doctor_servos(bus, cfg, rep: _Report, strict: bool, apply_fix: str,
+                   recorded: dict[str, dict], url: str, config: str | None) -> None:
     from neck_driver.control_table import Reg
     from neck_driver.errors import decode_hardware_error
     from neck_driver.neck import Neck
     from neck_driver.units import voltage_volts
     neck = Neck(bus, cfg)
     for name, diff in neck.eeprom_differences().items():
+        found = neck.read_settings(name)
+        # The zero the calibration stored: a Homing Offset other than the record's puts the
+        # joint's whole frame elsewhere, so the file's limits would be at other angles.
+        zero = {r: (found[r], v) for r, v in recorded.get(name, {}).items() if found[r] != v}
         if diff:
             # Not a warning: until they are written, the servos enforce other limits than
             # the file's (a program that connects with apply=False, or another tool, sees
             # them), and the first connect writes EEPROM - an unexpected wear and pause.
             rep.fail(f"{name} EEPROM", ", ".join(f"{r.value} is {f}, the configuration wants {w}"
                                                  for r, (f, w) in diff.items()), apply_fix)
-        else:
-            rep.ok(f"{name} EEPROM", "matches the configuration")
+        if zero:
+            sid = cfg.joint(name).id
+            rep.fail(f"{name} zero", ", ".join(f"{r.value} is {f}, the file's calibration "
+                                               f"record says {w}" for r, (f, w) in zero.items()),
+                     "write the recorded value back (torque off: the head goes limp): `"
+                     + _command("neck", "torque", "off", "--port", url, "--id", str(sid))
+                     + "` then `" + _command("neck", "reg", "write", "--port", url, "--id",
+                                             str(sid), "homing_offset",
+                                             str(zero[Reg.HOMING_OFFSET][1]))
+                     + "`; or calibrate the zero again: `"
+                     + _command("neck", "calibrate", "zero", "--port", url,
+                                *(["--config", config] if config else [])) + "`")
+        if not diff and not zero:
+            rep.ok(f"{name} EEPROM", "matches the configuration"
+                   + (" and its calibration record" if recorded.get(name) else ""))
     for name in ("pan", "tilt"):
         sid = cfg.joint(name).id
         s = neck.read_settings(name)
@@ -147,8 +180,8 @@ def _doctor_servos(bus, cfg, rep: _Report, strict: bool, apply_fix: str) -> None
         if flags:
             rep.fail(f"{name} alerts", f"ID {sid}: {', '.join(decode_hardware_error(flags))}; "
                      "torque is off until a reboot",
-                     "remove the cause (a blocked joint, heat, the supply), then reboot it: "
-                     "Neck.recover() or power-cycle")
+                     "remove the cause (a blocked joint, heat, the supply), then reboot it: `"
+                     + _command("neck", "reboot", "--port", url, "--id", str(sid)) + "`")
         else:
             rep.ok(f"{name} alerts", "none")
         volts = voltage_volts(s[Reg.PRESENT_INPUT_VOLTAGE])

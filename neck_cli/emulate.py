@@ -4,7 +4,7 @@
                  [--seed N] [--return-delay N] [--control]
 
 The pty path goes alone on stdout's first line. Defaults: two XL430-W250 (IDs 1, 2) at 1
-Mbps with Return Delay 0. ``--control`` reads ``neck_driver.fake.control``'s fault commands
+Mbps with Return Delay 0 and the hard stops of a pan-tilt (``DEFAULT_SERVOS``). ``--control`` reads ``neck_driver.fake.control``'s fault commands
 from stdin, one reply line each; a bad one never stops the emulator (``docs/design.md``,
 Command line: neck emulate --control).
 """
@@ -22,8 +22,11 @@ import threading
 from neck_cli.common import number_arg
 from neck_driver.control_table import BAUD_CODES, MODEL_BY_NAME
 
-DEFAULT_SERVOS = ("1=xl430-w250", "2=xl430-w250")
+# A real pan-tilt's hard stops, a little (0.1 rad) beyond the default head file's limits
+# (pan -1.9..1.9, tilt -1.3..0.6), so a calibration of the default head finds them.
+DEFAULT_SERVOS = ("1=xl430-w250,stops=-2.0:2.0", "2=xl430-w250,stops=-1.4:0.7")
 _POLL_S = 0.2    # how often the control reader looks at the stop event
+MAX_LINE = 4096  # bytes of a control command line; a longer one is dropped, not buffered
 
 
 def control_epilog() -> str:
@@ -179,6 +182,7 @@ def run(args) -> int:
 def _serve_control(bus, stop: threading.Event, fd: int) -> None:
     """Answer the commands on ``fd`` until ``stop``; EOF ends reading, not serving."""
     pending = b""
+    overlong = 0        # bytes of a line too long to be a command, dropped as they come
     while not stop.is_set():
         # select with a timeout, not a blocking read: the thread must see ``stop``.
         if not select.select([fd], [], [], _POLL_S)[0]:
@@ -192,7 +196,15 @@ def _serve_control(bus, stop: threading.Event, fd: int) -> None:
         for raw in lines:
             if stop.is_set():
                 return
-            _reply(bus, stop, raw.decode("utf-8", "replace"))
+            if overlong:
+                _say(f"error a line of {overlong + len(raw)} bytes is no command (at most "
+                     f"{MAX_LINE} bytes); ignored")
+                overlong = 0
+            else:
+                _reply(bus, stop, raw.decode("utf-8", "replace"))
+        if len(pending) > MAX_LINE:   # memory stays bounded whatever comes on stdin
+            overlong += len(pending)
+            pending = b""
         if not chunk:
             return
 
@@ -204,8 +216,11 @@ def _reply(bus, stop: threading.Event, line: str) -> None:
         reply = respond(bus, line, wait=stop.wait)
     except Exception as exc:  # a bad command must never stop the emulator
         reply = f"error {line.strip()!r} failed: {exc!r}"
-    if reply is None:
-        return
+    if reply is not None:
+        _say(reply)
+
+
+def _say(reply: str) -> None:
     try:
         print(reply, flush=True)
     except (OSError, ValueError):

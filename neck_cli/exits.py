@@ -12,7 +12,7 @@ from collections.abc import Callable
 EXIT_OK = 0
 EXIT_FAIL = 1            # runtime failure: hardware, communication, a failed check
 EXIT_USAGE = 2           # bad usage or input; nothing was moved
-EXIT_INTERRUPTED = 130   # 128 + SIGINT
+EXIT_INTERRUPTED = 130   # 128 + SIGINT; SIGTERM 143, SIGHUP 129 (neck_cli.signals)
 EXIT_BROKEN_PIPE = 141   # 128 + SIGPIPE
 
 Report = Callable[[BaseException, int], None]
@@ -29,16 +29,19 @@ def exit_code(exc: BaseException) -> int | None:
 
 
 def guard(body: Callable[[], int], report: Report,
-          interrupted: Callable[[], None] | None = None) -> int:
+          interrupted: Callable[[BaseException], None] | None = None) -> int:
     """``body()``; an error of the stack is handed to ``report(exc, code)`` and its code
-    returned. Ctrl-C is ``interrupted()`` and 130 when given, else it propagates."""
+    returned. An interruption (Ctrl-C, or SIGTERM/SIGHUP as ``neck_cli.signals`` raises
+    them) is ``interrupted(exc)`` and 128 + its signal when given, else it propagates."""
+    from neck_cli.signals import interrupt_code
+
     try:
         return body()
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         if interrupted is None:
             raise
-        interrupted()
-        return EXIT_INTERRUPTED
+        interrupted(exc)
+        return interrupt_code(exc)
     except Exception as exc:
         code = exit_code(exc)
         if code is None:

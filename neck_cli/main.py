@@ -13,6 +13,8 @@ import select
 import sys
 
 from neck_cli.exits import EXIT_BROKEN_PIPE, EXIT_FAIL, EXIT_USAGE, guard
+from neck_cli.hints import cli_hints
+from neck_cli.signals import interrupt_name, raising
 
 # Each module defines register(subparsers) which adds its subcommand(s) and sets
 # ``func`` (a callable taking the parsed args and returning an exit code).
@@ -65,9 +67,16 @@ def _main(argv: list[str] | None) -> int:
 
     def report(exc: BaseException, code: int) -> None:
         print(f"neck {args.command}: {exc}", file=sys.stderr)
+        for line in (*getattr(exc, "__notes__", ()), *cli_hints(exc, args)):
+            print(f"neck {args.command}: {line}", file=sys.stderr)
 
-    return guard(lambda: int(args.func(args) or 0), report,
-                 lambda: print("interrupted", file=sys.stderr))
+    def interrupted(exc: BaseException) -> None:
+        print(f"neck {args.command}: interrupted by {interrupt_name(exc)}", file=sys.stderr)
+        for line in getattr(exc, "__notes__", ()):
+            print(f"neck {args.command}: {line}", file=sys.stderr)
+
+    with raising():
+        return guard(lambda: int(args.func(args) or 0), report, interrupted)
 
 
 def _command_parser(parser: argparse.ArgumentParser,

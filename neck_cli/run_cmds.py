@@ -15,11 +15,11 @@ import json
 import logging
 import math
 import shutil
-import signal
 import sys
 import threading
 
 from neck_cli.exits import EXIT_FAIL, EXIT_OK, EXIT_USAGE, guard
+from neck_cli.signals import calling, signal_name
 
 PLAIN_EVERY_S = 10.0     # status lines when stderr is not a terminal
 REFRESH_S = 0.2          # the live status line
@@ -275,9 +275,6 @@ def _graph(args, scenario, shared):
 
 
 def _run(args, scenario, cfg, neck, duration: float, graph, kg_info) -> int:
-    from attention.system import AttentionSystem
-    from neck_cli.attention_cmds import summary_reporters
-
     console = _Console(sys.stderr)
     handler = _LogHandler(console)
     loggers = [logging.getLogger(name) for name in ("attention", "kg")]
@@ -286,36 +283,44 @@ def _run(args, scenario, cfg, neck, duration: float, graph, kg_info) -> int:
         if lg.getEffectiveLevel() > logging.WARNING:
             lg.setLevel(logging.WARNING)
     stop = threading.Event()
-    caught: list[str] = []
+    caught: list[int] = []
 
-    def on_signal(signum, frame):
-        caught.append(signal.Signals(signum).name)
+    def on_signal(signum: int) -> None:
+        caught.append(signum)
         stop.set()
 
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        # The scenario's own content defines the bound, on a shared graph too.
-        system = AttentionSystem(graph, neck, cfg, args.policy, neck.clock, scenario=scenario,
-                                 reporters=summary_reporters())
+    with calling(on_signal):
         try:
-            system.start(duration)
-        except Exception as exc:
-            console.end()
-            _err(f"the run could not start: {exc}")
-            return EXIT_FAIL
-        while not stop.is_set() and not system.wait(REFRESH_S):
-            st = system.status()
-            console.status("neck run: " + status_text(st, duration), st.time_s)
+            return _attend(args, scenario, cfg, neck, duration, graph, kg_info, console,
+                           stop, caught)
+        finally:
+            for lg in loggers:
+                lg.removeHandler(handler)
+
+
+def _attend(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
+            caught: list[int]) -> int:
+    from attention.system import AttentionSystem
+    from neck_cli.attention_cmds import summary_reporters
+
+    # The scenario's own content defines the bound, on a shared graph too.
+    system = AttentionSystem(graph, neck, cfg, args.policy, neck.clock, scenario=scenario,
+                             reporters=summary_reporters())
+    try:
+        system.start(duration)
+    except Exception as exc:
         console.end()
-        if caught:
-            console.message(f"neck run: {caught[0]}: stopping, bringing the head to rest")
-        summary = system.stop(reason=caught[0] if caught else "stop")
-        assert summary is not None  # the run started above
-    finally:
-        for sig, h in previous.items():
-            signal.signal(sig, h)
-        for lg in loggers:
-            lg.removeHandler(handler)
+        _err(f"the run could not start: {exc}")
+        return EXIT_FAIL
+    while not stop.is_set() and not system.wait(REFRESH_S):
+        st = system.status()
+        console.status("neck run: " + status_text(st, duration), st.time_s)
+    console.end()
+    reason = signal_name(caught[0]) if caught else "stop"
+    if caught:
+        console.message(f"neck run: {reason}: stopping, bringing the head to rest")
+    summary = system.stop(reason=reason)
+    assert summary is not None  # the run started above
     if kg_info is not None:
         summary = {**summary, "kg": {**kg_info, "peers": graph.peers()}}
     if args.json:
@@ -323,4 +328,9 @@ def _run(args, scenario, cfg, neck, duration: float, graph, kg_info) -> int:
     else:
         print(format_run(summary, args.port), flush=True)
     # The error itself went to stderr as it happened (the log) and is in the summary.
-    return EXIT_FAIL if system.error is not None else EXIT_OK
+    if system.error is not None:
+        return EXIT_FAIL
+    if caught:
+        _err(f"interrupted by {reason}: the head was brought to rest")
+        return 128 + caught[0]
+    return EXIT_OK

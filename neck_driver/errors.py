@@ -9,6 +9,7 @@ Each class also inherits the nearest builtin, so generic handlers keep working::
     +-- ServoError(NeckError)         the servo answered with an error number (status byte)
     |   +-- EepromNotKept             an EEPROM value read back is not the one written
     +-- HardwareAlert(NeckError)      Hardware Error Status flags are set (alert bit)
+    +-- TorqueOff(NeckError)          a move asked of a joint whose torque is off
     +-- LimitError(ValueError)        a target or setting outside what is allowed
     |   +-- OutsideLimits             a joint with torque on lies outside its (new) limits
     +-- ModelMismatch(NeckError)      the servo at an ID is not the model the config names
@@ -115,6 +116,15 @@ class HardwareAlert(NeckError):
     @property
     def names(self) -> tuple[str, ...]:
         return decode_hardware_error(self.flags)
+
+
+class TorqueOff(NeckError):
+    """A move was asked of a joint whose torque is off; nothing was sent."""
+
+    def __init__(self, message: str = "", *, servo_id: int | None = None,
+                 joint: str | None = None):
+        super().__init__(message, servo_id=servo_id)
+        self.joint = joint
 
 
 class LimitError(NeckError, ValueError):

@@ -19,7 +19,14 @@ from .bus import DynamixelBus
 from .clock import Clock
 from .config import JOINTS
 from .control_table import MS_PROFILE_ONGOING, Reg
-from .errors import HardwareAlert, LimitError, NeckError, OutsideLimits, decode_hardware_error
+from .errors import (
+    HardwareAlert,
+    LimitError,
+    NeckError,
+    OutsideLimits,
+    TorqueOff,
+    decode_hardware_error,
+)
 from .joints import Joint, check_target, goal_ticks
 from .moves import plan as plan_moves
 from .moves import plan_move
@@ -146,11 +153,12 @@ class MotionPlanner:
             flags = self._bus.alerts.get(j.cfg.id)
             if flags:
                 raise HardwareAlert(f"the {name} servo (ID {j.cfg.id}) has a latched alert "
-                                    f"({', '.join(decode_hardware_error(flags))}): call "
-                                    f"recover()", servo_id=j.cfg.id, flags=flags, joint=name)
+                                    f"({', '.join(decode_hardware_error(flags))}); its torque "
+                                    f"stays off until it is rebooted", servo_id=j.cfg.id,
+                                    flags=flags, joint=name)
             if not self._torque[name]:
-                raise NeckError(f"torque is off on the {name} servo; call torque_on()",
-                                servo_id=j.cfg.id)
+                raise TorqueOff(f"torque is off on the {name} servo (ID {j.cfg.id}); nothing "
+                                f"was sent", servo_id=j.cfg.id, joint=name)
         now = self._clock.now()
         start, goal, sign, dist, speed = {}, {}, {}, {}, {}
         for n, j in self._joints.items():

@@ -56,11 +56,21 @@ class Command(NamedTuple):
     text: str       # as received, whitespace collapsed: what ``ok`` echoes
 
 
+SHOWN_CHARS = 40   # of an input word quoted in an error reply: a reply stays one short line
+
+
+def _quote(text: str) -> str:
+    """``text`` quoted for an error reply, cut to SHOWN_CHARS (a 5 MB word is not echoed)."""
+    if len(text) <= SHOWN_CHARS:
+        return repr(text)
+    return f"{text[:SHOWN_CHARS]!r}... ({len(text)} characters)"
+
+
 def _servo_id(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
-        raise ControlError(f"servo ID {text!r} is not an integer") from None
+        raise ControlError(f"servo ID {_quote(text)} is not an integer") from None
     if not 0 <= value <= p.MAX_ID:
         raise ControlError(f"servo ID {value} is outside 0..{p.MAX_ID}")
     return value
@@ -70,9 +80,9 @@ def _number(text: str, what: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise ControlError(f"{what} {text!r} is not a number") from None
+        raise ControlError(f"{what} {_quote(text)} is not a number") from None
     if not math.isfinite(value):
-        raise ControlError(f"{what} {text!r} is not a finite number")
+        raise ControlError(f"{what} {_quote(text)} is not a finite number")
     return value
 
 
@@ -106,7 +116,7 @@ def _radians(text: str) -> float:
 def _alert(text: str) -> int:
     flag = ALERTS.get(text.lower())
     if flag is None:
-        raise ControlError(f"alert {text!r} unknown; choose one of {', '.join(sorted(ALERTS))}")
+        raise ControlError(f"alert {_quote(text)} unknown; choose one of {', '.join(sorted(ALERTS))}")
     return flag
 
 
@@ -163,7 +173,7 @@ def parse(line: str) -> Command:
         raise ControlError("empty command; commands: " + ", ".join(_GRAMMAR))
     name, given = words[0].lower(), words[1:]
     if name not in _GRAMMAR:
-        raise ControlError(f"unknown command {words[0]!r}; commands: {', '.join(_GRAMMAR)}")
+        raise ControlError(f"unknown command {_quote(words[0])}; commands: {', '.join(_GRAMMAR)}")
     usage, types, optional, _ = _GRAMMAR[name]
     if not len(types) - optional <= len(given) <= len(types):
         raise ControlError(f"{name} takes {len(types) - optional}"

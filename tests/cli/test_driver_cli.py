@@ -73,7 +73,8 @@ def test_scan_all_bauds_finds_servos_at_other_rates(capsys, fake):
 @pytest.mark.parametrize("argv", [
     ["scan", "--port", "fake://demo", "--baud", "12345"],
     ["scan", "--port", "fake://demo", "--baud", "57600", "--all-bauds"],
-    ["look", "--port", "fake://demo", "--pan", "0"],
+    ["look", "--port", "fake://demo"],
+    ["look", "--port", "fake://demo", "--pan", "0", "--velocity", "1", "--duration", "1"],
     ["config"],
 ])
 def test_bad_usage_exits_2(argv):

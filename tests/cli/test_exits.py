@@ -45,5 +45,5 @@ def test_the_guard_reports_ours_and_lets_others_through():
     with pytest.raises(KeyboardInterrupt):
         guard(raising(KeyboardInterrupt()), lambda e, c: None)
     assert guard(raising(KeyboardInterrupt()), lambda e, c: None,
-                 lambda: seen.append("interrupted")) == EXIT_INTERRUPTED
+                 lambda e: seen.append("interrupted")) == EXIT_INTERRUPTED
     assert seen[-1] == "interrupted"

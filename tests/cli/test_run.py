@@ -81,8 +81,8 @@ def test_run_on_the_emulator_fires_events_in_real_time_and_prints_the_simulate_s
     assert "target" in err                         # a plain status line (stderr is no tty)
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_stops_the_run_cleanly_with_the_summary_and_the_head_at_rest(scenario, sig,
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_a_signal_stops_the_run_with_the_summary_the_head_at_rest_and_128_plus_it(scenario, sig,
                                                                                capsys,
                                                                                controlled_emulator):
     path = controlled_emulator(control=False).path
@@ -93,7 +93,7 @@ def test_a_signal_stops_the_run_cleanly_with_the_summary_and_the_head_at_rest(sc
     proc.send_signal(sig)
     rc, out, err = finish(proc)
     assert time.monotonic() - t0 < 5.0
-    assert rc == 0, err
+    assert rc == 128 + sig, err
     s = json.loads(out)
     assert s["stopped"] == sig.name and s["error"] is None
     assert 0.8 < s["duration_s"] < 60.0
@@ -154,7 +154,7 @@ def test_an_overload_injected_in_the_emulator_is_reported_and_recovered(scenario
     finally:
         kill_if_running(proc)
     err = seen + err
-    assert rc == 0, err
+    assert rc == 128 + signal.SIGINT, err
     s = json.loads(out)
     (a,) = s["alerts"]
     assert a["joint"] == "pan" and a["names"] == ["overload"] and a["action"] == "recover"
@@ -176,7 +176,7 @@ def test_a_drop_burst_in_the_emulator_is_ridden_out(scenario, controlled_emulato
     finally:
         kill_if_running(proc)
     err = seen + err
-    assert rc == 0, err
+    assert rc == 128 + signal.SIGINT, err
     s = json.loads(out)
     f = s["faults"]
     assert f["failed_cycles"] >= 1 and f["outages"] == 1 and f["retries"] > 0

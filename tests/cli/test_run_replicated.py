@@ -3,7 +3,7 @@
 `neck run` runs in a subprocess on a real-clock `fake://demo` head and holds one replica;
 the test process is the planner, with another replica connected to the endpoint the run
 printed, and only writes `want_see` edges. The head follows (the run's --json summary
-names the points it attended), SIGINT ends the run with exit 0. Also: a graph somebody
+names the points it attended), SIGINT ends the run with exit 130. Also: a graph somebody
 already holds is not re-seeded from the scenario, and bad `--kg-*` usage exits 2.
 """
 
@@ -150,7 +150,7 @@ def test_a_planner_in_another_process_moves_the_head_through_neck_run(zenoh_runt
     time.sleep(0.3)
     run.proc.send_signal(signal.SIGINT)
     code, s, err = run.finish()
-    assert code == 0, err
+    assert code == 128 + signal.SIGINT, err
     assert s["stopped"] == "SIGINT" and s["error"] is None
     assert s["attended"] >= 2                        # looked left, then right
     assert set(s["per_point_max_s"]) == {"object.left.0", "object.right.0"}
