@@ -26,6 +26,7 @@ COMMAND_MODULES = [
     "demo_cmds",
     "kg_cmds",
     "run_cmds",
+    "servo_cmds",
 ]
 
 
