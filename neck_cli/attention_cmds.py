@@ -13,6 +13,7 @@ import json
 import math
 import sys
 
+from neck_cli.common import scenario_arg
 from neck_cli.exits import EXIT_OK, EXIT_USAGE
 
 
@@ -25,7 +26,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Run a scenario (TOML) through the whole stack - graph, clients, attention "
                     "server, Neck, emulated servos - on a simulated clock, and report the "
                     "paper's metrics.")
-    p.add_argument("scenario", metavar="SCENARIO",
+    p.add_argument("scenario", metavar="SCENARIO", type=scenario_arg,
                    help="scenario file, or a bundled scene: exp1, exp2_one_table, "
                         "exp2_two_tables, exp2_three_tables")
     p.add_argument("--policy", choices=policy_names(), default="paper",

@@ -57,6 +57,20 @@ def number_arg(kind: type, ok, outside: str, *, not_number: str | None = None):
     return parse
 
 
+def scenario_arg(text: str) -> str:
+    """argparse type of a SCENARIO argument: a file or a bundled scene's name, never blank
+    (an empty path would name the current directory)."""
+    import argparse
+
+    if not text.strip():
+        from attention.trials.scenario_file import bundled_scenarios
+
+        raise argparse.ArgumentTypeError(
+            "the scenario is empty: give a scenario file, or one of the bundled scenes: "
+            + ", ".join(sorted(bundled_scenarios())))
+    return text
+
+
 def baud_arg(text: str) -> int:
     """argparse type of ``--baud``: a rate the driver (and so the SDK) can open."""
     import argparse

@@ -60,17 +60,27 @@ def _fmt(v: Any, width: int, digits: int = 2) -> str:
     return f"{v:{width}.{digits}f}"
 
 
+def _max(v: Any, duration: float | None) -> str:
+    """A max unattended time; "never" when it is the whole trial (some point was never
+    seen or observed, so its interval ran from the start to the end)."""
+    if isinstance(v, (int, float)) and duration and v >= duration - 1e-6:
+        return f"{'never':>8}"
+    return _fmt(v, 8)
+
+
 def format_table(results: dict[str, Any], rows: list[dict[str, Any]]) -> str:
     dur = results.get("duration_s")
     lines = [
         f"Table 1 (the paper's shape): time a point stays unattended, in seconds, "
         f"{dur:g} s trials, dwell {results['dwell_s']:g} s",
-        "  seen = in the fovea; observed = in the fovea with the neck settled; attended = "
-        "attend events; bound = lower bound on the max for any schedule",
+        "  seen = in the fovea; observed = in the fovea with the neck settled; attends = "
+        "attend events (a point credited, again each round); bound = lower bound on the max "
+        "for any schedule;",
+        f"  never = some point was never seen or observed: unattended the whole {dur:g} s",
         "",
         f"  {'policy':<13}{'seen:':>7}{'mean':>7}{'median':>8}{'max':>8}"
         f"{'observed:':>11}{'mean':>7}{'median':>8}{'max':>8}"
-        f"{'attended':>10}{'bound':>8}{'max/bound':>11}",
+        f"{'attends':>10}{'bound':>8}{'max/bound':>11}",
     ]
     scene = None
     for r in rows:
@@ -80,8 +90,8 @@ def format_table(results: dict[str, Any], rows: list[dict[str, Any]]) -> str:
             lines.append(f"{scene} - {label} ({r['points']} points at most)")
         lines.append(
             f"  {r['policy']:<13}{'':>7}{_fmt(r['seen_mean'], 7)}{_fmt(r['seen_median'], 8)}"
-            f"{_fmt(r['seen_max'], 8)}{'':>11}{_fmt(r['observed_mean'], 7)}"
-            f"{_fmt(r['observed_median'], 8)}{_fmt(r['observed_max'], 8)}"
+            f"{_max(r['seen_max'], dur)}{'':>11}{_fmt(r['observed_mean'], 7)}"
+            f"{_fmt(r['observed_median'], 8)}{_max(r['observed_max'], dur)}"
             f"{_fmt(r['attended'], 10)}{_fmt(r['lower_bound_s'], 8)}"
             f"{_fmt(r['max_over_bound'], 11)}")
     lines += ["", "Coverage vs the paper's policy (max unattended, seen):"]
@@ -157,21 +167,45 @@ def run_demo(args: argparse.Namespace) -> int:
 
     results = run_grid(duration=duration, seed=args.seed, jobs=jobs, progress=progress)
     rows = table_rows(results)
-    print("  figures ...", file=sys.stderr, flush=True)
-    from attention.trials.figures import write_figures
-
-    try:
-        figures = write_figures(results, out)
-        results["table"] = rows
-        results["figures"] = [p.name for p in figures]
-        results["wall_s"] = time.perf_counter() - t0
-        (out / "results.json").write_text(json.dumps(results, indent=1, allow_nan=False) + "\n")
-    except OSError as exc:
-        print(f"neck demo: cannot write into {out}: {exc.strerror or exc}", file=sys.stderr)
-        return EXIT_FAIL
+    results["table"] = rows
+    results["figures"] = []
+    results["wall_s"] = time.perf_counter() - t0
+    # The table and every number first: no result is lost to a drawing that fails.
     print(format_table(results, rows))
     print()
+    if not _write_results(results, out):
+        return EXIT_FAIL
+    print("  figures ...", file=sys.stderr, flush=True)
+    try:
+        from attention.trials.figures import write_figures
+
+        figures = write_figures(results, out)
+    except ImportError as exc:
+        print(f"neck demo: cannot draw the figures ({exc}); install the package's "
+              f"dependencies (pip install -e .). The table is above and every number is in "
+              f"{out / 'results.json'}", file=sys.stderr)
+        return EXIT_FAIL
+    except OSError as exc:
+        print(f"neck demo: cannot write the figures into {out}: {exc.strerror or exc}; every "
+              f"number is in {out / 'results.json'}", file=sys.stderr)
+        return EXIT_FAIL
+    results["figures"] = [p.name for p in figures]
+    results["wall_s"] = time.perf_counter() - t0
+    if not _write_results(results, out):
+        return EXIT_FAIL
     print(f"Wrote {out / 'results.json'} and {len(figures)} figures in {out}/: "
           + ", ".join(p.name for p in figures))
     print(f"({results['wall_s']:.1f} s wall time)")
     return EXIT_OK
+
+
+def _write_results(results: dict[str, Any], out: Path) -> bool:
+    from neck_driver.files import atomic_write_text
+
+    try:
+        atomic_write_text(out / "results.json",
+                          json.dumps(results, indent=1, allow_nan=False) + "\n")
+    except OSError as exc:
+        print(f"neck demo: cannot write into {out}: {exc.strerror or exc}", file=sys.stderr)
+        return False
+    return True

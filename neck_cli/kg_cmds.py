@@ -17,7 +17,7 @@ import signal
 import sys
 import threading
 
-from neck_cli.common import number_arg
+from neck_cli.common import number_arg, scenario_arg
 from neck_cli.exits import EXIT_FAIL, EXIT_OK, EXIT_USAGE
 
 _seconds = number_arg(float, lambda v: v > 0, "{value} must be > 0 s",
@@ -47,7 +47,7 @@ def register(subparsers) -> None:
         description="Hold a replica of the graph, optionally seeded with the nodes and edges "
                     "of a scenario or of a kg graph file. Prints the endpoint on the first "
                     "line, serves until SIGINT or SIGTERM.")
-    serve.add_argument("scenario", nargs="?", metavar="SCENARIO",
+    serve.add_argument("scenario", nargs="?", metavar="SCENARIO", type=scenario_arg,
                        help="a kg graph file (kg.save_graph's: top-level keys only schema, "
                             "nodes, edges; read by kg.load_graph), or else a scenario file or "
                             "bundled scene (as for `neck simulate`, validated as simulate "

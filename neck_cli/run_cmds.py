@@ -18,6 +18,7 @@ import shutil
 import sys
 import threading
 
+from neck_cli.common import scenario_arg
 from neck_cli.exits import EXIT_FAIL, EXIT_OK, EXIT_USAGE, guard
 from neck_cli.signals import calling, signal_name
 
@@ -35,7 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "`neck emulate` prints, or fake://demo: its events fire at their "
                     "wall-clock times and the attention system drives the neck. Ctrl-C "
                     "stops it; the head goes to rest and the summary is printed.")
-    p.add_argument("scenario", metavar="SCENARIO",
+    p.add_argument("scenario", metavar="SCENARIO", type=scenario_arg,
                    help="scenario file, or a bundled scene (as for `neck simulate`)")
     add_port_option(p)
     p.add_argument("--config", metavar="FILE",

@@ -95,8 +95,12 @@ class FaultRider:
             self._probe()
         elif kind == "adapter":
             port = getattr(exc, "port", None)
-            raise AdapterLost(f"the serial port failed{f' ({port})' if port else ''}: {exc}; "
-                              f"is the adapter unplugged?", port=port) from exc
+            if getattr(exc, "reason", None) == "disconnected":
+                text = str(exc)   # the port's own words name it and ask about the adapter
+            else:
+                text = (f"the serial port failed{f' ({port})' if port else ''}: {exc}; is the "
+                        "adapter unplugged?")
+            raise AdapterLost(text, port=port) from exc
         else:
             raise exc
 

@@ -83,3 +83,28 @@ def test_demo_quick_and_duration_exclude_each_other(tmp_path):
     with pytest.raises(SystemExit) as info:
         main(["demo", "--out", str(tmp_path / "x"), "--quick", "--duration", "5"])
     assert info.value.code == 2
+
+
+def test_matplotlib_is_a_dependency_of_a_plain_install():
+    from pathlib import Path
+
+    from neck_driver.files import parse_toml
+
+    project = parse_toml((Path(__file__).resolve().parents[2] / "pyproject.toml").read_text())
+    assert any(d.startswith("matplotlib") for d in project["project"]["dependencies"])
+
+
+@pytest.mark.leaks_allowed
+def test_a_drawing_that_fails_loses_no_result(tmp_path, capsys, monkeypatch):
+    import sys
+
+    # As without matplotlib: importing it fails.
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    monkeypatch.delitem(sys.modules, "attention.trials.figures", raising=False)
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--quick", "--jobs", "2"]) == 1
+    table = capsys.readouterr().out
+    assert "Table 1" in table and "max/bound" in table
+    results = json.loads((out / "results.json").read_text())
+    assert len(results["table"]) == len(SCENES) * len(POLICIES)
+    assert results["figures"] == [] and not list(out.glob("*.png"))

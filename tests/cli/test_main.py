@@ -118,3 +118,12 @@ def test_a_missing_step_or_subcommand_is_one_line_naming_the_choices(capsys, arg
     assert err.startswith(f"neck {argv[0]}: error: ")
     for needle in needles:
         assert needle in err
+
+
+@pytest.mark.parametrize("argv", [["simulate", ""], ["run", " ", "--port", "fake://demo"],
+                                  ["kg", "serve", ""]])
+def test_an_empty_scenario_is_a_usage_error_of_the_argument(argv):
+    # not the current directory ("" is "."), read and refused as a scenario file
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    assert e.value.code == 2
