@@ -27,18 +27,50 @@ COMMAND_MODULES = [
     "kg_cmds",
     "run_cmds",
     "servo_cmds",
+    "port_cmds",
 ]
+
+
+# `neck --help` lists the commands in the order a user meets them: the demo and the
+# emulated head first, then a real head from finding it to running on it, then the tools.
+HELP_ORDER = ["demo", "simulate", "emulate", "scan", "calibrate", "doctor", "look", "monitor",
+              "run", "kg", "config", "find-port", "udev", "reg", "torque", "reboot",
+              "factory-reset"]
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """Each command's help on its own line (wide enough for `factory-reset`)."""
+
+    def __init__(self, prog: str):
+        super().__init__(prog, max_help_position=24, width=100)
+        # argparse measures the commands' column without their indent: room for the
+        # longest command name ("    factory-reset  ") from the start.
+        self._action_max_length = 19
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="neck",
+        prog="neck", formatter_class=_HelpFormatter,
         description="Dynamixel pan-tilt neck: driver, emulator, attention system, calibration.",
     )
+    parser.add_argument("--version", action="version", version=f"neck {_version()}",
+                        help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(f"neck_cli.{name}").register(sub)
+    rank = {name: k for k, name in enumerate(HELP_ORDER)}
+    sub._choices_actions.sort(key=lambda a: rank.get(a.dest, len(rank)))
     return parser
+
+
+def _version() -> str:
+    """The installed distribution's version (pyproject.toml's)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("neck")
+    except PackageNotFoundError:
+        return "(not installed)"
 
 
 def main(argv: list[str] | None = None) -> int:

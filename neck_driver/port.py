@@ -15,6 +15,7 @@ import os
 import threading
 import time
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 import serial
@@ -65,6 +66,38 @@ def usb_latency_ms(url: str, sysfs: Path = SYSFS_USB_SERIAL) -> float | None:
         return float((sysfs / name / "latency_timer").read_text().strip())
     except (OSError, ValueError):
         return None
+
+
+SERIAL_BY_ID = Path("/dev/serial/by-id")
+
+
+@dataclass(frozen=True)
+class SerialAdapter:
+    """A serial port the system lists: its device, its stable /dev/serial/by-id names, and
+    the USB identity udev matches on (None when it is not a USB adapter)."""
+
+    device: str
+    by_id: tuple[str, ...] = ()
+    description: str = ""
+    vid: int | None = None
+    pid: int | None = None
+    serial_number: str | None = None
+
+
+def list_adapters(by_id_dir: Path = SERIAL_BY_ID) -> list[SerialAdapter]:
+    """The serial ports present now (pyserial's ``comports``), each with its by-id links."""
+    from serial.tools import list_ports
+
+    links: dict[str, list[str]] = {}
+    if by_id_dir.is_dir():
+        for link in sorted(by_id_dir.iterdir()):
+            links.setdefault(os.path.realpath(link), []).append(str(link))
+    out = []
+    for info in sorted(list_ports.comports(), key=lambda i: i.device):
+        out.append(SerialAdapter(info.device, tuple(links.get(os.path.realpath(info.device), ())),
+                                 info.description or "", info.vid, info.pid,
+                                 info.serial_number))
+    return out
 
 
 def _explain_open_error(url: str, exc: BaseException) -> PortError:
