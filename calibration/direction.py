@@ -104,8 +104,8 @@ def calibrate_direction(bus: DynamixelBus, cfg: HeadConfig, ia: Interaction, clo
             io.move(goal, v, a)
             io.wait_until_at(goal, timeout, poll_s=poll_s, on_poll=_readout(ia, name, j))
             first, second, yes_word, no_word = QUESTIONS[name]
-            as_configured = ia.confirm(first)
-            reversed_ = not as_configured and ia.confirm(second)
+            as_configured = ia.confirm(first, observation=True)
+            reversed_ = not as_configured and ia.confirm(second, observation=True)
             io.move(start, v, a)   # back first, whatever the answer
             io.wait_until_at(start, timeout, poll_s=poll_s)
             if not (as_configured or reversed_):

@@ -23,7 +23,9 @@ class Progress:
 
 @runtime_checkable
 class Interaction(Protocol):
-    def confirm(self, question: str) -> bool: ...
+    def confirm(self, question: str, *, observation: bool = False) -> bool:
+        """A yes/no question. ``observation``: only the person can answer it (what they
+        saw, or that they did what was asked); a standing "yes to everything" must not."""
 
     def report(self, progress: Progress) -> None: ...
 
@@ -45,7 +47,7 @@ class Unattended:
         self.events: list[Progress] = []
         self.readouts: list[dict[str, float]] = []
 
-    def confirm(self, question: str) -> bool:
+    def confirm(self, question: str, *, observation: bool = False) -> bool:
         self.questions.append(question)
         return self.answer
 

@@ -311,7 +311,7 @@ def _setup_one_at_a_time(bus, ia, clock, found, wanted_ids, baud, models, bauds)
         done[name] = servo
         ia.report(Progress(STEP, f"{name} servo set up as ID {target[0]} at {baud} bps",
                            joint=name))
-    if not ia.confirm("Now connect both servos to the bus. Ready?"):
+    if not ia.confirm("Now connect both servos to the bus. Ready?", observation=True):
         raise Aborted("both servos are set up but were not checked together", step=STEP)
     verified = _verify(bus, clock, wanted_ids, baud, {n: s.model_number for n, s in done.items()})
     ia.report(Progress(STEP, "both servos verified", fraction=1.0))
@@ -323,7 +323,7 @@ def _one_servo(bus, ia, name, models, bauds) -> FoundServo:
     question = (f"Connect ONLY the {name} servo to the bus (unplug the {other} servo), "
                 f"with power on. Ready?")
     for _ in range(FIND_ATTEMPTS):
-        if not ia.confirm(question):
+        if not ia.confirm(question, observation=True):
             raise Aborted(f"setup stopped before the {name} servo", step=STEP, joint=name)
         found = find_servos(bus, ia, bauds=bauds)
         check_models(found, models)

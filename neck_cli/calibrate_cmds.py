@@ -9,6 +9,9 @@
     neck calibrate verify    --port URL --config FILE [--check-pose] [--no-timing]
     neck calibrate --port URL --auto --output FILE [--margin-deg 3] [--yes]
 
+Every step takes ``--yes`` too (before or after the step's name): it answers the questions
+that ask leave to go on, not those about what the person saw or did.
+
 Every step but ``setup`` reads FILE and writes it back only when it succeeds (atomically,
 the previous version kept as FILE.bak); a "no", an error or Ctrl-C leave it untouched.
 """
@@ -21,6 +24,9 @@ from pathlib import Path
 
 from neck_cli import calibrate_steps
 from neck_cli.common import add_port_option, baud_arg, number_arg
+
+YES_HELP = ("answer yes to the questions that ask leave to go on (move the head, write the "
+            "servos or the file); questions about what you saw or did are still asked")
 
 # calibration.ranges.DEFAULT_MARGIN_DEG, not imported: building the parser stays light
 DEFAULT_MARGIN_DEG = 3.0
@@ -55,8 +61,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="joint limits lie this far inside the stops (default 3)")
     p.add_argument("--baud", dest="all_baud", type=baud_arg, default=None, metavar="BAUD",
                    help="baud rate to set (default: the template's)")
-    p.add_argument("--yes", dest="all_yes", action="store_true",
-                   help="do not ask before moving the head")
+    p.add_argument("--yes", dest="all_yes", action="store_true", help=YES_HELP)
     p.set_defaults(func=calibrate_steps.run_all, _parser=p)
     steps = p.add_subparsers(dest="step", metavar="STEP", title="steps, in order")
 
@@ -67,6 +72,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                      "Return Delay 0 and Position mode; verify by reading "
                                      "back.")
     add_port_option(s)
+    s.add_argument("--yes", action="store_true", help=YES_HELP)
     s.add_argument("--pan-id", type=_servo_id, default=1, help="ID of the pan servo (default 1)")
     s.add_argument("--tilt-id", type=_servo_id, default=2,
                    help="ID of the tilt servo (default 2)")
@@ -97,6 +103,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
              "reports each difference; exit 0 only when all match.")):
         s = steps.add_parser(name, help=help_, description=desc)
         add_port_option(s)
+        s.add_argument("--yes", action="store_true", help=YES_HELP)
         s.add_argument("--config", type=Path, metavar="FILE", required=True,
                        help="the head configuration file")
         if name == "range":

@@ -57,6 +57,13 @@ def restored_line(e: BaseException) -> str:
     return restored_text(restored_of(e))
 
 
+def terminal(args) -> TerminalInteraction:
+    """The person at the terminal; ``--yes`` given before or after the step's name
+    answers the questions that ask leave to go on."""
+    return TerminalInteraction(yes=bool(getattr(args, "yes", False)
+                                        or getattr(args, "all_yes", False)))
+
+
 def open_bus(url: str, cfg):
     from neck_driver.bus import DynamixelBus
 
@@ -83,7 +90,7 @@ def step_session(args, step: str, work, *, writes: bool = True) -> int:
             rec.check_writable(args.config)
         bus, clock = open_bus(url, cfg)
         try:
-            out = work(bus, cfg, dict(record) or rec.new_record(), TerminalInteraction(), clock)
+            out = work(bus, cfg, dict(record) or rec.new_record(), terminal(args), clock)
         finally:
             bus.close()
         if out is None:

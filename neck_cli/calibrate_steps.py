@@ -6,7 +6,7 @@ the exit code.
 from __future__ import annotations
 
 from neck_cli import calibrate_summary as say
-from neck_cli.calibrate_session import err, guarded, servos_into, step_session
+from neck_cli.calibrate_session import err, guarded, servos_into, step_session, terminal
 from neck_cli.calibrate_terminal import TerminalInteraction
 from neck_cli.common import need_port
 from neck_cli.exits import EXIT_FAIL, EXIT_OK, EXIT_USAGE
@@ -32,7 +32,7 @@ def run_setup(args) -> int:
         models = [template.pan.model, template.tilt.model] if template else None
         bus = DynamixelBus.open(url, baud=args.baud)
         try:
-            result = setup_servos(bus, TerminalInteraction(), bus.clock,
+            result = setup_servos(bus, terminal(args), bus.clock,
                                   pan_id=args.pan_id, tilt_id=args.tilt_id, baud=args.baud,
                                   models=models)
         finally:

@@ -12,11 +12,16 @@ import time
 from collections.abc import Mapping
 
 
+PLAIN_EVERY_S = 3.0   # readout lines when the output is not a terminal
+
+
 class TerminalInteraction:
     """Questions with ``input()``, progress and live readouts on ``out``.
 
-    ``yes`` answers every question yes (echoing it); ``unattended`` also ends live phases
-    at once instead of waiting for Enter (the ``--auto`` run).
+    ``yes`` (``--yes``) answers yes (echoing it) to every question that asks leave to go on
+    (move the head, write the servos or the file), not to one only the person can answer
+    (what they saw, that they connected a servo); ``unattended`` answers all and ends live
+    phases at once instead of waiting for Enter (the ``--auto`` run).
     """
 
     def __init__(self, *, yes: bool = False, unattended: bool = False, out=None,
@@ -38,8 +43,8 @@ class TerminalInteraction:
             print(file=self.out, flush=True)
             self._live = False
 
-    def confirm(self, question: str) -> bool:
-        if self.yes:
+    def confirm(self, question: str, *, observation: bool = False) -> bool:
+        if self.yes and not (observation and not self.unattended):
             self._print(f"{question} yes ({'auto' if self.unattended else '--yes'})")
             return True
         self._end_live()
@@ -55,8 +60,10 @@ class TerminalInteraction:
         self._print(f"[{progress.step}{pct}] {progress.message}")
 
     def readout(self, values: Mapping[str, float]) -> None:
+        # A progress line: rewritten in place on a terminal; otherwise (a log, a pipe) one
+        # line every PLAIN_EVERY_S, not one per poll.
         now = time.monotonic()
-        if now - self._last < self.period:
+        if now - self._last < (self.period if self.tty else PLAIN_EVERY_S):
             return
         self._last = now
         line = "  ".join(f"{k} {v:+7.2f} deg" for k, v in values.items())

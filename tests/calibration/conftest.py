@@ -46,7 +46,7 @@ class Person(Unattended):
         self.stop_after = stop_after   # should_stop is True from this many polls on
         self.polls = 0
 
-    def confirm(self, question: str) -> bool:
+    def confirm(self, question: str, *, observation: bool = False) -> bool:
         self.questions.append(question)
         if self.on_question is not None:
             self.on_question(self, question)

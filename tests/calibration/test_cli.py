@@ -260,3 +260,21 @@ def test_the_console_command_in_a_subprocess(tmp_path):
     assert run.returncode == 0, run.stderr
     cfg = load_config(path)
     assert cfg.tilt.model == "xm430-w350" and cfg.bus.baud == 57600
+
+
+@pytest.mark.parametrize("where", ["after the step", "before the step"])
+def test_yes_is_taken_by_every_step_before_or_after_its_name(head, tmp_path, monkeypatch,
+                                                            capsys, where):
+    fb, bus, url = head()
+    bus.close()
+    path = tmp_path / "head.toml"
+    assert main(["config", "--default"]) == 0
+    path.write_text(capsys.readouterr().out)
+    Script(monkeypatch, [])                          # no answer at all: end of input
+    step = ["range", "--auto", "--port", url, "--config", str(path)]
+    argv = ["calibrate", *step, "--yes"] if where == "after the step" else \
+        ["calibrate", "--yes", *step]
+    assert main(argv) == 0
+    assert load_config(path).pan.max < 2.1           # the stops were found and written
+    # A question only the person can answer is still asked: where did the joint go?
+    assert main(["calibrate", "direction", "--yes", "--port", url, "--config", str(path)]) == 1

@@ -102,7 +102,7 @@ class Mounted(Person):
         self.plus_is = plus_is
         self.start = {s.id: s.physical_position for s in fb.servos}
 
-    def confirm(self, question):
+    def confirm(self, question, *, observation=False):
         self.questions.append(question)
         for sid, plus in self.plus_is.items():
             s = self.fb[sid]
