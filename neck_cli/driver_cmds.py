@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 
 from neck_cli.common import add_port_option, baud_arg, connect_neck, need_port
 from neck_cli.driver_config import cmd_config
@@ -141,13 +142,44 @@ def _state_lines(st) -> list[str]:
     return out
 
 
+class _Progress:
+    """A progress line on ``stream``: rewritten in place on a terminal, a line each else."""
+
+    def __init__(self, stream):
+        self.stream = stream
+        self.tty = bool(getattr(stream, "isatty", lambda: False)())
+        self.shown = False
+
+    def __call__(self, text: str) -> None:
+        if self.tty:
+            self.stream.write("\r" + text + "\x1b[K")
+            self.shown = True
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+    def end(self) -> None:
+        if self.shown:
+            self.stream.write("\r\x1b[K")
+            self.stream.flush()
+            self.shown = False
+
+
 # -- scan ---------------------------------------------------------------------------------------
 
 def cmd_scan(args) -> int:
     url = need_port(args)
     from neck_driver.bus import DynamixelBus
     with DynamixelBus.open(url, baud=args.baud) as bus:
-        found = bus.scan_bauds() if args.all_bauds else bus.scan()
+        if args.all_bauds:
+            show = _Progress(sys.stderr)
+            try:
+                found = bus.scan_bauds(progress=lambda k, n, b: show(
+                    f"scanning at {b} bps ({k + 1}/{n}) ..."))
+            finally:
+                show.end()
+        else:
+            found = bus.scan()
     rows = [{"id": s.id, "model": s.model, "model_number": s.model_number,
              "firmware": s.firmware, "baud": s.baud} for s in found]
     if args.json:

@@ -231,13 +231,18 @@ class DynamixelBus(RegisterAccess):
         statuses = sum(1 for s in heard.statuses if s.id == servo_id)
         return max(2, statuses) if heard.garbled else statuses
 
-    def scan_bauds(self, bauds: Iterable[int] = SDK_BAUDS, ids: Iterable[int] | None = None
+    def scan_bauds(self, bauds: Iterable[int] = SDK_BAUDS, ids: Iterable[int] | None = None,
+                   *, progress: Callable[[int, int, int], None] | None = None
                    ) -> list[ServoInfo]:
-        """``scan`` at every baud rate in turn; the port is left at its original baud."""
+        """``scan`` at every baud rate in turn; the port is left at its original baud.
+        ``progress(k, n, baud)`` is called before the k-th of n rates is tried."""
         original = self.baud
         found: list[ServoInfo] = []
+        bauds = tuple(bauds)
         try:
-            for b in bauds:
+            for k, b in enumerate(bauds):
+                if progress is not None:
+                    progress(k, len(bauds), b)
                 if self.change_baud(b):
                     found.extend(self.scan(ids))
         finally:

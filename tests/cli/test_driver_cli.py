@@ -62,8 +62,11 @@ def test_scan_text_and_port_from_the_environment(capsys, monkeypatch):
 def test_scan_all_bauds_finds_servos_at_other_rates(capsys, fake):
     from neck_driver.fake import EmulatedServo
     url, _ = fake([EmulatedServo(5, baud=57600), EmulatedServo(6, "xm430-w350")])
-    code, out, _ = run(capsys, "scan", "--port", url, "--all-bauds", "--json")
+    code, out, err = run(capsys, "scan", "--port", url, "--all-bauds", "--json")
     assert code == 0
+    from neck_driver.bus import SDK_BAUDS
+    # progress on stderr (not a terminal: a line per rate tried); stdout stays JSON
+    assert len(err.splitlines()) == len(SDK_BAUDS)
     assert sorted((r["id"], r["baud"], r["model"]) for r in json.loads(out)) == \
         [(5, 57600, "xl430-w250"), (6, 1_000_000, "xm430-w350")]
     code, out, err = run(capsys, "scan", "--port", url, "--baud", "115200", "--json")
