@@ -50,7 +50,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     kg = p.add_argument_group(
         "shared graph (Zenoh)",
         "run on a replicated graph that planners in other processes write "
-        "(needs the zenoh extra: pip install 'neck[zenoh]')")
+        "(needs the zenoh extra: pip install -e '.[zenoh]' from the checkout)")
     kg.add_argument("--kg-name", metavar="NAME",
                     help="join the replicated graph NAME (its Zenoh key prefix) instead of "
                          "using an in-process graph; the scenario seeds it only if it is empty")

@@ -16,7 +16,7 @@ and the view users read), :mod:`.sync` (publishing, receiving, anti-entropy),
 :mod:`.config` (defaults, endpoints, access control).
 
 Importing this package does not need Zenoh (the CRDT and detached replicas work
-without it); opening a networked replica does: ``pip install 'neck[zenoh]'``.
+without it); opening a networked replica does: ``pip install -e '.[zenoh]'`` from the checkout.
 """
 
 from .config import DEFAULT_ENDPOINT, DEFAULT_NAME, from_options, write_acl

@@ -103,8 +103,8 @@ class ReplicatedGraph(Graph):
         try:
             from .transport import ZenohTransport
         except ImportError as exc:  # pragma: no cover - exercised without zenoh installed
-            raise ImportError("kg.replicated needs Zenoh: pip install 'neck[zenoh]' "
-                              f"(eclipse-zenoh) ({exc})") from exc
+            raise ImportError("kg.replicated needs Zenoh: pip install -e '.[zenoh]' "
+                              f"(eclipse-zenoh), from the checkout ({exc})") from exc
         from .sync import Replicator
 
         transport = ZenohTransport(name, self.replica_id, listen=listen, connect=connect,

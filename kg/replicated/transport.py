@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import re
 import socket
 import threading
 from collections.abc import Iterable
@@ -81,7 +82,7 @@ def build_config(*, listen: Iterable[str] | str | None = None, connect: Iterable
         try:
             conf = zenoh.Config.from_file(str(path))
         except zenoh.ZError as exc:
-            raise InvalidValue(f"{path}: {exc}", where="zenoh_config") from None
+            raise InvalidValue(f"{path}: {zenoh_cause(exc)}", where="zenoh_config") from None
     else:
         conf = zenoh.Config()
         for key, value in (zenoh_config or {}).items():
@@ -182,11 +183,21 @@ def _someone_listens(endpoint: str) -> bool:
         return False
 
 
+_RUST_AT = re.compile(r"\s+at \S+\.rs:\d+\.?")
+
+
+def zenoh_cause(exc: BaseException) -> str:
+    """A Zenoh error as one line: without the Rust source locations (build paths) its
+    messages carry, whitespace collapsed."""
+    return " ".join(_RUST_AT.sub("", str(exc)).split()) or type(exc).__name__
+
+
 def _insert(conf: zenoh.Config, key: str, value: Any) -> None:
     try:
         conf.insert_json5(key, json.dumps(value))
     except zenoh.ZError as exc:
-        raise InvalidValue(f"Zenoh config {key}: {exc}", where="zenoh_config") from None
+        raise InvalidValue(f"Zenoh config {key}: {zenoh_cause(exc)}",
+                           where="zenoh_config") from None
 
 
 class ZenohTransport:
@@ -209,6 +220,19 @@ class ZenohTransport:
             self.counters[name] += 1
             self.counters[nbytes] += size
 
+    def _where(self) -> str:
+        """The endpoints the session was asked to listen on and connect to, in words."""
+        parts = []
+        for what, key in (("listening on", "listen/endpoints"),
+                          ("connecting to", "connect/endpoints")):
+            try:
+                eps = json.loads(self.config.get_json(key))
+            except (zenoh.ZError, ValueError):
+                eps = None
+            if isinstance(eps, list) and eps:
+                parts.append(f"{what} {', '.join(map(str, eps))}")
+        return "; ".join(parts) or "no endpoint"
+
     def _key(self, kind: str, replica: str | None = None) -> str:
         return f"{self.name}/kg/{kind}/{replica or '*'}"
 
@@ -216,7 +240,8 @@ class ZenohTransport:
         try:
             session = zenoh.open(self.config)
         except zenoh.ZError as exc:
-            raise ConnectionError(f"cannot open the Zenoh session: {exc}") from None
+            raise ConnectionError(f"cannot open the Zenoh session ({self._where()}): "
+                                  f"{zenoh_cause(exc)}") from None
         self.session = session
         self.endpoints = _held(self.endpoints, self._locators(session))
         me = self.replica_id

@@ -225,4 +225,17 @@ def test_without_zenoh_kg_name_exits_2_saying_what_to_install(scenario):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=ROOT, env=ENV, timeout=60)
     assert out.returncode == 2, out.stderr
-    assert "neck[zenoh]" in out.stderr and "--kg-name" in out.stderr
+    assert "-e '.[zenoh]'" in out.stderr and "--kg-name" in out.stderr
+    assert "neck[zenoh]" not in out.stderr
+
+
+def test_a_session_zenoh_cannot_open_is_one_line_naming_the_endpoint(scenario):
+    pytest.importorskip("zenoh")
+    # 192.0.2.1 (TEST-NET-1) is no address of this machine: Zenoh cannot bind to it.
+    out = subprocess.run([sys.executable, "-m", "neck_cli.main", "run", scenario, "--port",
+                          "fake://demo", "--kg-name", "x", "--kg-listen", "tcp/192.0.2.1:7447",
+                          "--kg-allow-remote"], capture_output=True, text=True, cwd=ROOT,
+                         env=ENV, timeout=60)
+    assert out.returncode == 1, out.stderr
+    (line,) = out.stderr.strip().splitlines()
+    assert "tcp/192.0.2.1:7447" in line and ".rs:" not in line and "Traceback" not in line

@@ -55,7 +55,9 @@ def test_a_networked_replica_without_zenoh_says_what_to_install():
     out = _run("from kg.replicated import ReplicatedGraph\n"
                "try:\n    ReplicatedGraph()\nexcept ImportError as e:\n    print('ImportError', e)")
     assert out.returncode == 0, out.stderr
-    assert "ImportError" in out.stdout and "neck[zenoh]" in out.stdout
+    # from the checkout: `neck` on the package index is somebody else's package
+    assert "ImportError" in out.stdout and "-e '.[zenoh]'" in out.stdout
+    assert "neck[zenoh]" not in out.stdout
 
 
 def test_importing_kg_does_not_load_zenoh():
