@@ -11,7 +11,6 @@ import sys
 import time
 from collections.abc import Mapping
 
-
 PLAIN_EVERY_S = 3.0   # readout lines when the output is not a terminal
 
 
