@@ -4,8 +4,8 @@
              [--kg-name NAME [--kg-listen EP]... [--kg-connect EP]... [--kg-scouting]
                              [--kg-allow-remote] [--kg-config FILE]]
 
-Ctrl-C or SIGTERM stop it at its next tick and bring the head to rest, a clean end (exit
-0); bad input is exit 2 before anything moves (``docs/design.md``, Command line: neck run).
+Ctrl-C, SIGTERM or SIGHUP stop it at its next tick and bring the head to rest, then it
+exits 128 + the signal; bad input is exit 2 before anything moves (``docs/design.md``, Command line: neck run).
 """
 
 from __future__ import annotations
