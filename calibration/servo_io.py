@@ -157,16 +157,16 @@ class ServoIO:
         torque = self.read(Reg.TORQUE_ENABLE)
         if torque:
             self.hold()   # a joint interrupted mid-move must not go on to its old goal
-        found = {r: self.read(r) for r in snap if r is not Reg.TORQUE_ENABLE}
-        changed = {r: v for r, v in snap.items()
-                   if r is not Reg.TORQUE_ENABLE and found[r] != v}
-        eeprom = {r: v for r, v in changed.items() if table[r].eeprom}
+        found: dict[Reg, int] = {r: self.read(r) for r in snap if r is not Reg.TORQUE_ENABLE}
+        changed: dict[Reg, int] = {r: v for r, v in snap.items()
+                                   if r is not Reg.TORQUE_ENABLE and found[r] != v}
+        eeprom: dict[Reg, int] = {r: v for r, v in changed.items() if table[r].eeprom}
         if eeprom:
             self.write_eeprom(eeprom)
         for reg, value in changed.items():
             if not table[reg].eeprom:
                 self.bus.write(self.id, reg, value)
-        restored = {r: (found[r], v) for r, v in changed.items()}
+        restored: dict[Reg, tuple[int, int]] = {r: (found[r], v) for r, v in changed.items()}
         wanted = 1 if snap.get(Reg.TORQUE_ENABLE) else 0
         if wanted and not self.bus.alerts.get(self.id):
             self.torque_on()

@@ -129,9 +129,9 @@ class Shell:
             out, err = proc.communicate(timeout=60)
             assert proc.returncode == 130, (command, seen + err)
             return
-        proc = subprocess.run(self.argv(command), cwd=self.cwd, env=ENV, text=True,
+        done = subprocess.run(self.argv(command), cwd=self.cwd, env=ENV, text=True,
                               stdin=subprocess.DEVNULL, capture_output=True, timeout=300)
-        assert proc.returncode == 0, (command, proc.stdout[-2000:], proc.stderr[-2000:])
+        assert done.returncode == 0, (command, done.stdout[-2000:], done.stderr[-2000:])
 
     def python(self, code: str) -> str:
         for old, new in self.subs.items():
