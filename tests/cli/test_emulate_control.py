@@ -120,3 +120,13 @@ def test_the_help_epilog_lists_every_command():
                  "overload"):
         assert name in epilog
     assert "sleep interrupted" in " ".join(epilog.split())
+
+
+def test_a_huge_line_is_answered_with_one_short_error_and_changes_nothing(controlled_emulator):
+    emu = controlled_emulator()
+    # 5 MB of one unknown word, then a word of 5 MB after a known command
+    replies = emu.send("x" * 5_000_000, "drop " + "7" * 100, "status", timeout=60)
+    assert [r.split()[0] for r in replies] == ["error", "error", "ok"]
+    assert len(replies[0]) < 200 and len(replies[1]) < 300
+    s = json.loads(replies[2][len("ok status "):])
+    assert s["faults"]["drop"] == 0.0
