@@ -130,7 +130,7 @@ def test_an_unplugged_adapter_ends_the_run_with_exit_1_after_a_clean_shutdown(sc
     assert "adapter" in err
     # The hint is said once: the port named once, one question.
     message = s["error"]["message"]
-    assert message.count(path) == 1 and message.count("?") == 1, message
+    assert message.count(path) == 1 and message.count("adapter") == 1, message
 
 
 def test_no_head_on_the_port_is_a_runtime_failure(scenario, capsys):
