@@ -18,7 +18,7 @@ session, the only module that imports ``zenoh``), :mod:`.config` (defaults, endp
 access control).
 
 Importing this package does not need Zenoh (the CRDT and detached replicas work
-without it); opening a networked replica does: ``pip install 'neck[zenoh]'``.
+without it); opening a networked replica does: ``pip install -e '.[zenoh]'`` from the checkout.
 """
 
 from .config import DEFAULT_ENDPOINT, DEFAULT_NAME, from_options, write_acl
