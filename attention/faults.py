@@ -6,18 +6,27 @@ its subclasses the errors that end a run. The server applies it, so simulated an
 runs share it. The policy in full (defaults in brackets; docs/design.md, "Faults", has
 the reasons):
 
-* a transaction that fails after the bus's retries ends the cycle; the loop keeps its
-  rate, reading the head every tick, and resumes with the first good read;
+* a state read that fails after the bus's retries, inside a cycle, is a missing sample:
+  the move goes on, the dwell counts what it saw; a dwell is credited when its readings
+  showed the head in place for ``dwell_seen`` [0.5] of it and at its end, else it is
+  extended by the time still missing (by at most one more dwell);
+* a silence of ``reconfigure_after_s`` [0.5 s] is an outage: the cycle ends (so does one
+  that any other transaction failed), the loop keeps its rate, reading the head every
+  tick, and resumes the decision it was carrying out with the first good read;
 * a servo silent for ``lost_after_s`` [2.0 s] *and* ``lost_after_failures`` [3] failed
   transactions is lost (:class:`ServoLost`); a damaged reply is an answer, not silence;
   one that answers within the grace period resumes, reconfigured if it was silent for
-  ``reconfigure_after_s`` [0.5 s];
+  ``reconfigure_after_s``;
 * a failing port ends the run at once (:class:`AdapterLost`);
 * a hardware alert whose flags are all in ``recover_alerts`` [overload] is recovered at
   most ``max_recoveries`` [3] times in ``recovery_window_s`` [60 s]; any other, or one past
   the budget, turns the torque off and stops (:class:`AlertStop`);
-* after an overload recovery the move's targets, and the points beyond where the joint
-  stopped, are unreachable (``"blocked: overload"``) for ``blocked_s`` [30 s; 0: off];
+* a joint seen stalled short of its goal under load (still, ``|load|`` >= ``stall_load``
+  [0.2]) is pushing against a stop: after an overload recovery that followed such a
+  stall, or after ``stall_arrivals`` [2] moves that ended stalled against the same stop
+  (watchdog), the move's targets and the points beyond where the joint stopped are
+  unreachable (``"blocked: overload"``, ``"blocked: stalled"``) for ``blocked_s`` [30 s;
+  0: off];
 * an input voltage outside ``voltage_window`` [the model's range] for ``voltage_reads``
   [2] reads in a row is a warning; the run goes on;
 * a client whose graph callback raises is disabled alone, and its points leave.
@@ -108,9 +117,20 @@ class FaultPolicy:
     blocked_s: float = 30.0
     voltage_window: tuple[float, float] | None = None   # volts; None: the model's range
     voltage_reads: int = 2
+    dwell_seen: float = 0.5
+    stall_load: float = 0.2
+    stall_arrivals: int = 2
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "recover_alerts", frozenset(self.recover_alerts))
+        if not 0.0 <= self.dwell_seen <= 1.0:
+            raise ValueError(f"dwell_seen must be a fraction in [0, 1], got {self.dwell_seen!r}")
+        if not 0.0 <= self.stall_load <= 1.0:
+            raise ValueError(f"stall_load must be a fraction of full scale in [0, 1], "
+                             f"got {self.stall_load!r}")
+        if not (isinstance(self.stall_arrivals, int) and self.stall_arrivals >= 1):
+            raise ValueError(f"stall_arrivals must be an integer >= 1, "
+                             f"got {self.stall_arrivals!r}")
         if not self.blocked_s >= 0:
             raise ValueError(f"blocked_s must be >= 0 s, got {self.blocked_s}")
         if self.voltage_window is not None:
@@ -179,6 +199,11 @@ class FaultMonitor:
     def __init__(self, policy: FaultPolicy | None = None):
         self.policy = policy if policy is not None else FaultPolicy()
         self.failed_cycles = 0            # transactions that failed after the bus's retries
+        self.missed_samples = 0           # of those, reads a cycle rode out as missing samples
+        self.cycles_ended = 0             # cycles a communication fault ended
+        self.resumed = 0                  # decisions carried out again after a failed cycle
+        self.extended_dwells = 0          # dwells that saw too little and were extended
+        self.stalls = 0                   # moves that ended stalled short of the goal
         self.streak = 0                   # failures since the last good read
         self.streak_start: float | None = None
         self._silent_since: dict[int | None, float] = {}  # servo -> start of its silence
@@ -190,11 +215,16 @@ class FaultMonitor:
         self.alerts: list[AlertRecord] = []
         self.client_errors: list[dict[str, str]] = []
         self._recoveries: deque[float] = deque()
-        self.blocked = 0                  # targets blocked after an overload recovery
+        self.blocked = 0                  # blocks after an overload or a stall
         self.voltage_warnings: list[dict[str, Any]] = []
         self._volt_out: dict[str | None, int] = {}   # joint -> reads in a row out of range
 
     # -- communication ---------------------------------------------------------------
+
+    def silence(self, now: float) -> float:
+        """How long the current failure streak has lasted at ``now`` (0: none)."""
+        start = self.streak_start
+        return 0.0 if self.streak == 0 or start is None else now - start
 
     def comm_failed(self, exc: BaseException, now: float) -> None:
         """Count a failed transaction; :class:`ServoLost` once the grace period is over."""
@@ -310,7 +340,10 @@ class FaultMonitor:
     # -- reporting -------------------------------------------------------------------------
 
     def counters(self) -> dict[str, Any]:
-        return {"failed_cycles": self.failed_cycles, "outages": self.outages,
+        return {"failed_cycles": self.failed_cycles, "missed_samples": self.missed_samples,
+                "cycles_ended": self.cycles_ended, "resumed": self.resumed,
+                "extended_dwells": self.extended_dwells, "stalls": self.stalls,
+                "outages": self.outages,
                 "longest_outage_s": self.longest_outage_s, "reconfigured": self.reconfigured,
                 "alerts": len(self.alerts), "recoveries": self.recovered,
                 "client_errors": len(self.client_errors), "blocked": self.blocked,

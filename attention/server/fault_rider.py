@@ -1,29 +1,28 @@
 """How the attention server meets an error that ended a cycle: ride it out, or end the run.
 
 :class:`FaultRider` applies the :class:`attention.faults.FaultPolicy` (docs/design.md,
-"Faults", has the reasons): a communication failure is counted and ridden out at the
-loop's rate until a read succeeds; a hardware alert is recovered or stops the run with
-the torque off; after an overload recovery the latest move's targets, and the points
-beyond where the overloaded joint stopped, are blocked for ``blocked_s``; a lost servo or
-adapter ends the run with an :class:`attention.faults.FaultStop`. What a fault means and
+"Faults", has the reasons) to an error that ended a cycle - a lost reply inside a cycle
+never gets here, the reader rides it out as a missing sample: a communication failure
+(an outage, a failed write) is counted and ridden out at the loop's rate until a read
+succeeds; a hardware alert is recovered or stops the run with the torque off; after an
+overload recovery the :class:`attention.server.blocker.Blocker` decides what to block; a
+lost servo or adapter ends the run with an :class:`attention.faults.FaultStop`. What a fault means and
 how long a servo may stay silent are the monitor's (:class:`attention.faults.FaultMonitor`).
 """
 
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Callable
 from typing import Any
 
 from neck_driver.errors import CorruptPacket, HardwareAlert, NeckError, ServoTimeout
 
 from ..faults import AdapterLost, FaultMonitor, FaultStop, classify
+from .blocker import Blocker
 from .head import Head, HeadReading
 from .mover import Mover
-from .reach import BLOCKED, Reach
 from .reader import HeadReader
-from .store import PointStore
 from .ticker import Deadline, Ticker
 
 __all__ = ["FaultRider"]
@@ -40,8 +39,8 @@ class FaultRider:
     """
 
     def __init__(self, head: Head, config: Any, clock: Any, faults: FaultMonitor, *,
-                 reader: HeadReader, mover: Mover, reach: Reach, store: PointStore,
-                 ticker: Ticker, emit: Callable[..., None], drain: Callable[[], None],
+                 reader: HeadReader, mover: Mover, blocker: Blocker, ticker: Ticker,
+                 emit: Callable[..., None], drain: Callable[[], None],
                  sample: Callable[[float, HeadReading], None]):
         self.head = head
         self.config = config
@@ -49,8 +48,7 @@ class FaultRider:
         self.faults = faults
         self.reader = reader
         self.mover = mover
-        self.reach = reach
-        self.store = store
+        self.blocker = blocker
         self.ticker = ticker
         self._emit = emit
         self._drain = drain
@@ -91,6 +89,7 @@ class FaultRider:
             self._alert(exc, now)
         elif kind == "comm":
             self.faults.comm_failed(exc, now)
+            self.faults.cycles_ended += 1
             self._emit("on_fault", "comm", {"error": f"{type(exc).__name__}: {exc}"}, now)
             self._probe()
         elif kind == "adapter":
@@ -107,7 +106,11 @@ class FaultRider:
                          None)
         record = self.faults.alert(joint, exc.servo_id, exc.flags, now)
         self._emit("on_fault", "alert", record.to_dict(), now)
-        seen = self.reader.latest   # the read that carried the alert: where the head stopped
+        # The reading before the alert: what the joint did until it tripped (the one that
+        # carried it shows the torque already cut).
+        seen = self.reader.latest
+        flagged = seen is not None and bool(seen.pan.hardware_error or seen.tilt.hardware_error)
+        before = self.reader.previous if flagged else seen
         if record.action == "recover":
             give_up = now + self.faults.policy.lost_after_s
             again = False
@@ -130,41 +133,12 @@ class FaultRider:
             self.faults.recovered += 1
             self._emit("on_fault", "recovered", {"joints": sorted(done)}, self.clock.now())
             if "overload" in record.names:
-                self._block(joint, seen, self.clock.now())
+                self.blocker.after_overload(joint, before, self.mover.take_last_move(),
+                                            self.clock.now())
             self.mover.settle()
             return
         self._torque_off()
         raise self.faults.alert_stop(record) from exc
-
-    def _block(self, joint: str | None, seen: HeadReading | None, now: float) -> None:
-        """After an overload recovery: the targets of the move that pushed the head against
-        a stop are unreachable (neither targeted nor credited) for the policy's cool-down;
-        if the overloaded joint stopped short of the goal, so is every point beyond where
-        it stopped (behind the same stop)."""
-        moved = self.mover.take_last_move()
-        cool = self.faults.policy.blocked_s
-        if moved is None or not cool > 0:
-            return
-        targets, pan, tilt = moved
-        ids = [pid for pid in targets if self.store.index(pid) is not None]
-        side, position = 0.0, math.nan
-        if joint in ("pan", "tilt") and seen is not None:
-            position = seen.joint(joint).position
-            gap = (pan if joint == "pan" else tilt) - position
-            if abs(gap) > self.mover.arrive_tolerance:
-                side = math.copysign(1.0, gap)
-        if not ids and side == 0.0:
-            return
-        until = now + cool
-        self.reach.block(until, ids, joint if side else None, side, position, now)
-        self.faults.blocked += 1
-        beyond = (f" and every point beyond {joint} {position:+.3f} rad" if side else "")
-        logger.warning("overload on the way to %s: blocked%s for %g s (a hard stop?); the "
-                       "loop goes on with the other points", ", ".join(ids) or "the goal",
-                       beyond, cool)
-        info = {"ids": ids, "until": until, "reason": BLOCKED, "joint": joint if side else None,
-                "beyond": position if side else None, "side": side}
-        self._emit("on_fault", "blocked", info, now)
 
     def _torque_off(self) -> None:
         try:
@@ -180,7 +154,7 @@ class FaultRider:
             now = self.ticker.bare_tick()
             self._drain()
             try:
-                silent = now - (faults.streak_start if faults.streak_start is not None else now)
+                silent = faults.silence(now)
                 if silent >= faults.policy.reconfigure_after_s:
                     # Silent this long, it may have lost power: torque off, RAM reset.
                     self.head.apply_configuration()

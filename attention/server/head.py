@@ -15,7 +15,8 @@ __all__ = ["Head", "HeadReading", "JointReading"]
 
 class JointReading(Protocol):
     """One joint of a reading. A reading may also carry ``voltage`` (V): when it does, the
-    fault policy's input-voltage window is checked on it."""
+    fault policy's input-voltage window is checked on it; and ``load`` (signed fraction of
+    full scale): when it does, a joint counts as stalled against a stop only under load."""
 
     @property
     def position(self) -> float: ...

@@ -30,8 +30,8 @@ class ServerListener:
     def on_watchdog(self, goal: tuple[float, float], state: Any, t: float) -> None: ...
     def on_fault(self, kind: str, info: dict, t: float) -> None:
         """``kind``: "comm" (a failed transaction), "restored", "alert", "recovered",
-        "blocked" (targets blocked after an overload), "voltage" (input voltage out of
-        range: a warning)."""
+        "blocked" (points blocked behind a stop the head met, after an overload or
+        stalls: ``info["reason"]``), "voltage" (input voltage out of range: a warning)."""
 
 
 def emit(listeners: Iterable[ServerListener], name: str, *args: Any) -> None:

@@ -5,9 +5,14 @@
 recomputes every point's robot-frame position and aim (unreachable points are hidden from
 the policy and never credited), asks the policy for a decision, credits ``credit_now``
 (the paper's rule 3), moves and checks arrival, dwells, then credits the targets and, if
-the decision asks, the points seen in the fovea. A head that does not arrive credits
-nothing. Crediting keeps the round rule: no point is attended twice before every other
-point was once.
+the decision asks, the points seen in the fovea. A head that does not arrive, or a dwell
+the readings did not show in place for long enough (:mod:`.dwell`), credits nothing.
+Crediting keeps the round rule: no point is attended twice before every other point was.
+
+A reply lost on the line is a missing sample, not a failed cycle; a cycle that a fault
+does end leaves its decision pending, and the next cycle carries it out again without
+asking the policy (whose place - a coverage tour's fixation - is where it was), unless
+one of its targets left or went out of reach meanwhile.
 
 The rule for threads: :meth:`run_until` runs in the caller's thread, and everything the
 loop owns - its parts and its listeners - is touched by that thread only; point changes
@@ -28,6 +33,8 @@ from ..kinematics import HeadModel
 from ..movetime import MoveTimeModel
 from ..points import AttentionPoint, parse_selector
 from ..policies import Context, Decision, HeadState, PointView, Policy, make_policy
+from .blocker import Blocker
+from .dwell import Dweller
 from .fault_rider import FaultRider
 from .head import Head, HeadReading
 from .intake import PointIntake
@@ -81,15 +88,22 @@ class AttentionServer:
         self.faults = FaultMonitor(faults)
         self.store = PointStore()
         self._collect: set[str] | None = None     # points seen during a fixation
+        self._pending: Decision | None = None      # the decision a fault interrupted
         self._ticker = Ticker(self.clock, self.tick, self._on_tick)
         self._reach = Reach(self.store, self._emit)
         self._intake = PointIntake(self.store, self._reach, self.clock, self._emit)
-        self._reader = HeadReader(neck, config, self.faults, self._emit)
-        self._mover = Mover(neck, self._reader, self._ticker, self.clock, self._emit,
-                            arrive_tolerance=arrive_tolerance, settle_velocity=settle_velocity,
-                            watchdog_s=watchdog_s, watchdog_factor=watchdog_factor)
+        self._reader = HeadReader(neck, config, self.clock, self.faults, self._emit)
+        self._blocker = Blocker(self.store, self._reach, self.faults, self._emit,
+                                self._ticker.run_time, arrive_tolerance=arrive_tolerance,
+                                settle_velocity=settle_velocity)
+        self._mover = Mover(neck, self._reader, self._ticker, self._blocker, self.clock,
+                            self._emit, arrive_tolerance=arrive_tolerance,
+                            settle_velocity=settle_velocity, watchdog_s=watchdog_s,
+                            watchdog_factor=watchdog_factor)
+        self._dweller = Dweller(self._ticker, self.clock, self.faults,
+                                tolerance=arrive_tolerance)
         self._rider = FaultRider(neck, config, self.clock, self.faults, reader=self._reader,
-                                 mover=self._mover, reach=self._reach, store=self.store,
+                                 mover=self._mover, blocker=self._blocker,
                                  ticker=self._ticker, emit=self._emit,
                                  drain=self._intake.drain, sample=self._emit_sample)
         # Last: it subscribes to the graph's transform events (closed by close()).
@@ -155,10 +169,13 @@ class AttentionServer:
     # -- every tick --------------------------------------------------------------------------
 
     def _on_tick(self, now: float) -> None:
-        """After the hooks: queued point changes, a reading, a sample for the listeners,
-        the fovea seen during a fixation."""
+        """After the hooks: queued point changes, a reading (``None``: its reply was lost),
+        what the dwell saw, a sample for the listeners, the fovea seen during a fixation."""
         self._intake.drain()
-        state = self._reader.read()
+        state = self._reader.sample()
+        self._dweller.note(self.clock.now(), state)
+        if state is None:
+            return
         self._emit_sample(now, state)
         if self._collect is not None:
             self._collect_fovea()
@@ -188,11 +205,18 @@ class AttentionServer:
     # -- the loop ----------------------------------------------------------------------------
 
     def start(self) -> None:
-        """First sample at the current time (call once before the first cycle)."""
-        self._ticker.run_hooks(self.clock.now())
+        """First sample at the current time, which starts the run's time (call once
+        before the first cycle). A first read that fails is ridden out by the fault
+        policy; a :class:`attention.faults.FaultStop` propagates."""
+        self._ticker.t0 = now = self.clock.now()
+        self._ticker.run_hooks(now)
         self._intake.drain()
-        state = self._reader.read()
-        self._emit_sample(self.clock.now(), state)
+        try:
+            state = self._reader.read()
+        except Exception as exc:
+            self._rider.ride_out(exc)      # its first good read is the first sample
+            return
+        self._emit_sample(now, state)
 
     def view(self) -> tuple[PointView, HeadState] | None:
         """Recompute every point and build the policy's view (``None``: nothing reachable)."""
@@ -220,20 +244,27 @@ class AttentionServer:
         return self.policy.select(view, state, ctx), view, state
 
     def cycle(self) -> Decision | None:
-        """One selection, move, dwell and credit. Returns the decision (``None``: idle)."""
+        """One selection, move, dwell and credit. Returns the decision (``None``: idle).
+
+        A fault that ends the cycle leaves the decision pending for the next one (see the
+        module docstring)."""
         self.cycles += 1
         start = self.clock.now()
         latest = self._reader.latest
         if latest is None or latest.timestamp < start:
-            self._reader.read()   # else the last tick's sample is from this very moment
-        decision, _, _ = self.decide()
+            self._reader.sample()  # else the last tick's sample is from this very moment
+        decision = self._resume()
+        resumed = decision is not None
+        if decision is None:
+            decision, _, _ = self.decide()
         if decision is None:
             self._idle()
             return None
+        self._pending = decision
         self._emit("on_fixation", decision, start)
-        self._credit(decision.credit_now, "fovea")
+        if not resumed:
+            self._credit(decision.credit_now, "fovea")
         mode = decision.credit_mode
-        wait = self._ticker.wait_until
         arrived = True
         try:
             if mode == "sweep":
@@ -247,19 +278,47 @@ class AttentionServer:
                     self._collect = set()
                     self._collect_fovea()
                 dwell = self.dwell if decision.dwell is None else decision.dwell
-                wait(self.clock.now() + dwell)
-                if decision.targets:
-                    self._credit(decision.targets, "target")
-                if mode is not None:
-                    # In store order, so that credits are reproducible; once per fixation.
-                    seen, targets = self._collect or set(), set(decision.targets)
-                    self._credit([pid for pid in self.store.ids
-                                  if pid in seen and pid not in targets], "fovea")
+                if self._dwell(dwell, decision):
+                    self._credit_dwell(decision, mode)
         finally:
             self._collect = None
+        self._pending = None
         if self.clock.now() <= start:
-            wait(start + self.tick)  # never spin without time passing
+            self._ticker.wait_until(start + self.tick)  # never spin without time passing
         return decision
+
+    def _resume(self) -> Decision | None:
+        """The decision a fault interrupted, if it moves to targets that are all still
+        there and in reach (then the policy is not asked: it never learns of the fault)."""
+        d, self._pending = self._pending, None
+        if d is None or not d.moves or not d.targets:
+            return None
+        _, _, reachable = self._views.aim(self.clock.now())
+        ids = self.store.ids
+        ok = {ids[i] for i in np.flatnonzero(reachable)}
+        if not all(pid in ok for pid in d.targets):
+            return None
+        self.faults.resumed += 1
+        return d
+
+    def _dwell(self, length: float, decision: Decision) -> bool:
+        """Dwell at the decision's pose (the present one if it holds still)."""
+        s = self._reader.latest
+        assert s is not None
+        if decision.pan is not None and decision.tilt is not None:
+            pose = (decision.pan, decision.tilt)
+        else:
+            pose = (s.pan.position, s.tilt.position)
+        return self._dweller.dwell(length, pose, in_place=self._reader.fresh)
+
+    def _credit_dwell(self, decision: Decision, mode: str | None) -> None:
+        if decision.targets:
+            self._credit(decision.targets, "target")
+        if mode is not None:
+            # In store order, so that credits are reproducible; once per fixation.
+            seen, targets = self._collect or set(), set(decision.targets)
+            self._credit([pid for pid in self.store.ids
+                          if pid in seen and pid not in targets], "fovea")
 
     def _idle(self) -> None:
         if self.rest is not None and self._reader.latest is not None:

@@ -4,8 +4,12 @@
 servo profile's prediction), then checks arrival against the measured state: both joints
 within ``arrive_tolerance`` of the goal and slower than ``settle_velocity``. It keeps
 waiting until a watchdog deadline (``watchdog_s``, or ``watchdog_factor`` of the move's
-predicted time if longer) and reports a head that never arrives. It remembers the latest
-move's goal and targets for the fault rider, which blocks them after an overload.
+predicted time if longer) and reports a head that never arrives (to the listeners, and
+to the :class:`attention.server.blocker.Blocker`, which blocks a target behind a stop the
+head keeps stalling against). A reply lost during the move is a missing sample: the move
+goes on and the next reading decides; only a reading of this tick counts as arrived. It
+remembers the latest move's goal and targets for the fault rider, which blocks them after
+an overload.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from typing import Any
 
 from neck_driver.errors import LimitError
 
+from .blocker import Blocker
 from .head import Head
 from .reader import HeadReader
 from .ticker import Ticker
@@ -27,15 +32,16 @@ logger = logging.getLogger("attention.server")
 
 
 class Mover:
-    """Moves of ``head``, waited for on ``ticker``, checked on ``reader``'s latest reading;
-    ``emit(name, *args)`` reaches the listeners."""
+    """Moves of ``head``, waited for on ``ticker``, checked on ``reader``'s latest reading,
+    failed arrivals told to ``blocker``; ``emit(name, *args)`` reaches the listeners."""
 
-    def __init__(self, head: Head, reader: HeadReader, ticker: Ticker, clock: Any,
-                 emit: Callable[..., None], *, arrive_tolerance: float,
+    def __init__(self, head: Head, reader: HeadReader, ticker: Ticker, blocker: Blocker,
+                 clock: Any, emit: Callable[..., None], *, arrive_tolerance: float,
                  settle_velocity: float, watchdog_s: float, watchdog_factor: float):
         self.head = head
         self.reader = reader
         self.ticker = ticker
+        self.blocker = blocker
         self.clock = clock
         self._emit = emit
         self.arrive_tolerance = float(arrive_tolerance)
@@ -47,10 +53,11 @@ class Mover:
         self._last: tuple[tuple[str, ...], float, float] | None = None
 
     def arrived(self, pan: float, tilt: float) -> bool:
-        """The latest reading is at (pan, tilt) and still."""
+        """The latest reading is from this tick (not a lost one's predecessor), at (pan,
+        tilt) and still."""
         s = self.reader.latest
         tol, vmax = self.arrive_tolerance, self.settle_velocity
-        return (s is not None and abs(s.pan.position - pan) <= tol
+        return (s is not None and self.reader.fresh and abs(s.pan.position - pan) <= tol
                 and abs(s.tilt.position - tilt) <= tol
                 and abs(s.pan.velocity) < vmax and abs(s.tilt.velocity) < vmax)
 
@@ -73,14 +80,17 @@ class Mover:
             logger.warning("move to (%.3f, %.3f) refused: %s", pan, tilt, exc)
             return False
         self.ticker.wait_until(arrival)
-        if self.arrived(pan, tilt):
-            return True
         deadline = arrival + max(self.watchdog_s, self.watchdog_factor * (arrival - t0))
-        if self.ticker.wait_until(deadline, lambda: self.arrived(pan, tilt)):
+        if self.arrived(pan, tilt) or self.ticker.wait_until(
+                deadline, lambda: self.arrived(pan, tilt)):
+            self.blocker.arrived(pan, tilt)
             return True
         self.watchdog_events += 1
-        logger.warning("head did not reach (%.3f, %.3f) by %.3f s", pan, tilt, deadline)
-        self._emit("on_watchdog", (pan, tilt), self.reader.latest, self.clock.now())
+        now = self.clock.now()
+        logger.warning("head did not reach (%.3f, %.3f) by %.3f s", pan, tilt,
+                       self.ticker.run_time(deadline))
+        self._emit("on_watchdog", (pan, tilt), self.reader.latest, now)
+        self.blocker.failed_arrival(targets, pan, tilt, self.reader.latest, now)
         return False
 
     def take_last_move(self) -> tuple[tuple[str, ...], float, float] | None:
@@ -104,6 +114,8 @@ class Mover:
             # back to the held goal.
             s = self.reader.latest
             assert s is not None
+            if not self.reader.fresh:
+                return False          # a lost reply says nothing either way
             if s.moving or s.pan.velocity != 0.0 or s.tilt.velocity != 0.0:
                 since.clear()
                 return False

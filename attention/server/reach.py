@@ -1,8 +1,9 @@
 """Which of the server's points are out of reach, why, and the round they rejoin.
 
 :class:`Reach` keeps the points unreachable at the latest view with their reasons (the
-kinematics: outside the joint limits, no transform; or blocked after an overload), every
-point that ever was, and the overload blocks with their cool-downs. Its round rules keep
+kinematics: outside the joint limits, no transform; or blocked by a stop the head met:
+after an overload, or stalled), every point that ever was, and the blocks with their
+cool-downs. Its round rules keep
 the paper's fairness: a new point joins the current round (the minimum epoch of the
 points not known to be unreachable), and a point that comes back into reach is lifted to
 the round of the points that stayed, so no point is attended twice before every other
@@ -20,12 +21,15 @@ import numpy as np
 from ..kinematics import REASONS
 from .store import PointStore
 
-__all__ = ["BLOCKED", "Reach"]
+__all__ = ["BLOCKED", "STALLED", "Reach"]
 
 # One logger for the loop and its parts.
 logger = logging.getLogger("attention.server")
 
-BLOCKED = "blocked: overload"   # the unreachable reason of a target blocked by an overload
+# The unreachable reasons of points blocked by a stop the head met: an overload recovered
+# after a stall, or a stall short of the goal on repeated moves (no overload).
+BLOCKED = "blocked: overload"
+STALLED = "blocked: stalled"
 
 
 class Reach:
@@ -36,9 +40,9 @@ class Reach:
         self._emit = emit
         self.unreachable: dict[str, str] = {}     # id -> reason, while unreachable
         self.ever_unreachable: dict[str, str] = {}
-        # After an overload: (until, ids, joint, side, position) - the move's targets and,
-        # if the head was stopped short, every point beyond where it stopped.
-        self._blocks: list[tuple[float, frozenset[str], str | None, float, float]] = []
+        # (until, ids, joint, side, position, reason): a move's targets and, if the head
+        # was stopped short, every point beyond where it stopped.
+        self._blocks: list[tuple[float, frozenset[str], str | None, float, float, str]] = []
 
     def update(self, t: float, reason: np.ndarray, aim: Any) -> np.ndarray:
         """The reachable rows at ``t``, given each row's kinematic reason code (0: in
@@ -56,13 +60,14 @@ class Reach:
                 self.ever_unreachable.setdefault(pid, why)
                 self._emit("on_unreachable", pid, why, t)
         if self._blocks:
-            blocked = self._blocked(t, ids, aim) & reachable
+            blocked, reasons = self._blocked(t, ids, aim)
+            blocked &= reachable
             for i in np.flatnonzero(blocked):
-                pid = ids[i]
-                now_out[pid] = BLOCKED
-                if before.get(pid) != BLOCKED:
-                    self.ever_unreachable.setdefault(pid, BLOCKED)
-                    self._emit("on_unreachable", pid, BLOCKED, t)
+                pid, why = ids[i], reasons[i]
+                now_out[pid] = why
+                if before.get(pid) != why:
+                    self.ever_unreachable.setdefault(pid, why)
+                    self._emit("on_unreachable", pid, why, t)
             reachable &= ~blocked
         # A point that comes back into reach joins the current round: lift its epoch to
         # the minimum of the points that stayed reachable.
@@ -76,34 +81,39 @@ class Reach:
         self.unreachable = now_out
         return reachable
 
-    def _blocked(self, t: float, ids: Sequence[str], aim: Any) -> np.ndarray:
-        """The rows blocked at ``t`` by an overload (cool-downs that ended are dropped:
-        their points are tried again)."""
+    def _blocked(self, t: float, ids: Sequence[str], aim: Any) -> tuple[np.ndarray, list[str]]:
+        """The rows blocked at ``t`` and each row's reason (the first block's that holds
+        it); cool-downs that ended are dropped: their points are tried again."""
         live = [b for b in self._blocks if t < b[0] - 1e-12]
         if len(live) != len(self._blocks):
-            logger.info("an overload cool-down ended: its points are tried again")
+            logger.info("a block's cool-down ended: its points are tried again")
             self._blocks = live
         out = np.zeros(len(ids), dtype=bool)
-        for _, block_ids, joint, side, position in live:
+        reasons = [""] * len(ids)
+        for _, block_ids, joint, side, position, reason in live:
+            hit = np.zeros(len(ids), dtype=bool)
             if block_ids:
-                out |= np.fromiter((pid in block_ids for pid in ids), bool, len(ids))
+                hit |= np.fromiter((pid in block_ids for pid in ids), bool, len(ids))
             if joint is not None:
                 angle = aim.pan if joint == "pan" else aim.tilt
                 with np.errstate(invalid="ignore"):
-                    out |= side * (angle - position) > 0.0
-        return out
+                    hit |= side * (angle - position) > 0.0
+            for i in np.flatnonzero(hit & ~out):
+                reasons[i] = reason
+            out |= hit
+        return out, reasons
 
     def block(self, until: float, ids: Sequence[str], joint: str | None, side: float,
-              position: float, now: float) -> None:
+              position: float, now: float, reason: str = BLOCKED) -> None:
         """Block ``ids`` until ``until`` and, if ``joint`` is named, every point whose aim
-        lies beyond ``position`` on ``side`` of it; ``ids`` are reported unreachable now
-        (the others at the next view)."""
-        self._blocks.append((until, frozenset(ids), joint, side, position))
+        lies beyond ``position`` on ``side`` of it, for ``reason``; ``ids`` are reported
+        unreachable now (the others at the next view)."""
+        self._blocks.append((until, frozenset(ids), joint, side, position, reason))
         for pid in ids:
             if self.unreachable.get(pid) is None:
-                self.unreachable[pid] = BLOCKED
-                self.ever_unreachable.setdefault(pid, BLOCKED)
-                self._emit("on_unreachable", pid, BLOCKED, now)
+                self.unreachable[pid] = reason
+                self.ever_unreachable.setdefault(pid, reason)
+                self._emit("on_unreachable", pid, reason, now)
 
     def forget(self, ids: Sequence[str]) -> None:
         """Points removed from the store are no longer unreachable."""

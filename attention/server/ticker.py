@@ -3,8 +3,9 @@
 A :class:`Ticker` wait sleeps in steps of at most ``tick`` seconds, ends exactly at its own
 deadline, wakes exactly when a hook's ``next_due()`` says it has work (a scenario event),
 and after every step runs the tick hooks and then the server's per-tick step. It holds
-the run's end time and the stop request; reaching either inside a wait raises
-:class:`Deadline`, so the run unwinds from whatever it waited in. The rule: never spin -
+the run's start (:meth:`Ticker.run_time`: what logs print) and end time and the stop
+request; reaching the end or a stop inside a wait raises :class:`Deadline`, so the run
+unwinds from whatever it waited in. The rule: never spin -
 every wait passes simulated or real time through ``clock.sleep``.
 """
 
@@ -31,9 +32,15 @@ class Ticker:
         self.tick = float(tick)
         self.hooks: list[Callable[[float], None]] = []
         self.deadline = math.inf     # the run's end time (inf: no run, waits are unbounded)
+        self.t0 = clock.now()        # the run's start (the server's start() sets it)
         # An Event, so that request_stop() is safe from any thread; it stays set.
         self.stop = threading.Event()
         self._on_tick = on_tick
+
+    def run_time(self, t: float) -> float:
+        """Clock time ``t`` as seconds since the run started (a real clock's raw value is
+        the host's uptime, which says nothing to a reader of the log)."""
+        return t - self.t0
 
     def run_hooks(self, now: float) -> None:
         for hook in self.hooks:
