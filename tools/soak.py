@@ -16,14 +16,20 @@ Checked throughout (``tests/reliability/trials.py``): every attend event against
 emulated servos' physical positions and the head's kinematics (a false one is "lost"), and
 every instruction on the wire by ``tests/reliability/wire.py`` (drained at every sample, so
 no history accumulates). The report: simulated hours, faults injected by kind, faults
-survived, retries, recoveries, max unattended time under faults versus without, peak
-memory, and whether anything unsafe was ever written.
+survived, retries, what the loop rode out (missing samples, failed cycles, resumed
+decisions, extended dwells), recoveries, max unattended time and attend events per hour
+under faults versus without and their ratios (``attention_ratio``: ``max_unattended``,
+faults over fault-free; ``attend_rate``, faults over fault-free), peak memory, and whether
+anything unsafe was ever written.
 
     python tools/soak.py [--hours 8] [--baseline-hours H] [--jobs 2] [--scene exp1]
-                         [--policy paper] [--seed 0] [--json]
+                         [--policy paper] [--seed 0] [--byte-error P] [--drop P]
+                         [--max-unattended-ratio 1.3] [--min-attend-rate 0.8] [--json]
 
-Exit status 0 when nothing was unsafe and nothing lost (every run completed, no false
-attend event), 1 otherwise.
+Exit status 0 when nothing was unsafe, nothing lost (every run completed, no false attend
+event) and attention held up under the faults (max unattended at most
+``--max-unattended-ratio`` times the fault-free run's, attend events at least
+``--min-attend-rate`` of its rate; not checked without a baseline), 1 otherwise.
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import multiprocessing
 import resource
 import sys
@@ -111,6 +118,28 @@ def _sum(reports, *keys):
     return total
 
 
+def attention(faulty: list[dict], base: list[dict], args) -> tuple[dict, dict, bool | None]:
+    """Attend events per hour under faults and without, the ratios faults / fault-free of
+    the max unattended time and of the attend rate, and whether they are within the
+    limits (``None``: no baseline, or no faulty run, to compare)."""
+    hours = {"faults": sum(r["simulated_s"] for r in faulty) / HOUR,
+             "baseline": sum(r["simulated_s"] for r in base) / HOUR}
+    rates = {k: (_sum(runs, "attended") / hours[k] if hours[k] > 0 else None)
+             for k, runs in (("faults", faulty), ("baseline", base))}
+    worst = {k: max((r["max_unattended_s"] for r in runs), default=None)
+             for k, runs in (("faults", faulty), ("baseline", base))}
+    ratio: dict[str, float | None] = {"max_unattended": None, "attend_rate": None}
+    if worst["faults"] is not None and worst["baseline"]:
+        ratio["max_unattended"] = worst["faults"] / worst["baseline"]
+    if rates["faults"] is not None and rates["baseline"]:
+        ratio["attend_rate"] = rates["faults"] / rates["baseline"]
+    if ratio["max_unattended"] is None or ratio["attend_rate"] is None:
+        return rates, ratio, None
+    ok = (ratio["max_unattended"] <= args.max_unattended_ratio
+          and ratio["attend_rate"] >= args.min_attend_rate)
+    return rates, ratio, ok
+
+
 def summarize(faulty: list[dict], base: list[dict], wall: float, args) -> dict:
     inj_keys = ("corrupted_bytes", "corrupted_replies", "dropped_replies", "garbage_replies",
                 "truncated_replies")
@@ -128,6 +157,7 @@ def summarize(faulty: list[dict], base: list[dict], wall: float, args) -> dict:
     false = _sum(faulty + base, "false_attends")
     unsafe = any(not r["wire"]["safe"] for r in faulty + base)
     lost = len(faulty) - len(completed) + sum(1 for r in base if r["error"]) + false
+    rates, ratio, attention_ok = attention(faulty, base, args)
     return {
         "simulated_hours": sum(r["simulated_s"] for r in faulty) / HOUR,
         "baseline_hours": sum(r["simulated_s"] for r in base) / HOUR,
@@ -147,7 +177,12 @@ def summarize(faulty: list[dict], base: list[dict], wall: float, args) -> dict:
         "timeouts": _sum(faulty, "bus", "timeouts"),
         "corrupt_replies_detected": _sum(faulty, "bus", "corrupt"),
         "fast_read_fallbacks": _sum(faulty, "bus", "fast_fallbacks"),
-        "failed_cycles_ridden_out": _sum(faulty, "faults", "failed_cycles"),
+        "failed_transactions": _sum(faulty, "faults", "failed_cycles"),
+        "missing_samples_ridden_out": _sum(faulty, "faults", "missed_samples"),
+        "failed_cycles_ridden_out": _sum(faulty, "faults", "cycles_ended"),
+        "decisions_resumed": _sum(faulty, "faults", "resumed"),
+        "dwells_extended": _sum(faulty, "faults", "extended_dwells"),
+        "stalls": _sum(faulty, "faults", "stalls"),
         "recoveries": {
             "outages_resumed": _sum(faulty, "faults", "outages"),
             "reconfigured": _sum(faulty, "faults", "reconfigured"),
@@ -164,6 +199,11 @@ def summarize(faulty: list[dict], base: list[dict], wall: float, args) -> dict:
             else 0.0},
         "attend_events": {"faults": _sum(faulty, "attended"),
                           "baseline": _sum(base, "attended")},
+        "attend_events_per_hour": rates,
+        "attention_ratio": ratio,
+        "attention_ok": attention_ok,
+        "attention_limits": {"max_unattended": args.max_unattended_ratio,
+                             "attend_rate": args.min_attend_rate},
         "false_attend_events": false,
         "watchdog_events": {"faults": _sum(faulty, "watchdog"), "baseline": _sum(base, "watchdog")},
         "wire": {"instructions_checked": _sum(faulty + base, "wire", "instructions"),
@@ -177,14 +217,19 @@ def summarize(faulty: list[dict], base: list[dict], wall: float, args) -> dict:
         "run_errors": [r["error"] for r in faulty + base if r["error"]],
         "peak_rss_mb": max([r["peak_rss_mb"] for r in faulty + base]
                            + [resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0]),
-        "ok": not unsafe and lost == 0,
+        "ok": not unsafe and lost == 0 and attention_ok is not False,
     }
+
+
+def _num(v: float | None, fmt: str) -> str:
+    return "-" if v is None else format(v, fmt)
 
 
 def format_report(s: dict) -> str:
     inj = s["faults_injected"]
     mu, mm = s["max_unattended_s"], s["mean_unattended_s"]
     rec = s["recoveries"]
+    rate, ratio, lim = s["attend_events_per_hour"], s["attention_ratio"], s["attention_limits"]
     lines = [
         f"soak: {s['simulated_hours']:.2f} simulated hours under faults + "
         f"{s['baseline_hours']:.2f} baseline hours ({s['scene']}, {s['policy']}) in "
@@ -200,7 +245,10 @@ def format_report(s: dict) -> str:
         f"  retries                     {s['retries']} (timeouts {s['timeouts']}, corrupt "
         f"replies {s['corrupt_replies_detected']}, fast-read fallbacks "
         f"{s['fast_read_fallbacks']})",
-        f"  failed cycles ridden out    {s['failed_cycles_ridden_out']}",
+        f"  ridden out                  {s['failed_transactions']} failed transactions: "
+        f"{s['missing_samples_ridden_out']} missing samples, "
+        f"{s['failed_cycles_ridden_out']} failed cycles ({s['decisions_resumed']} decisions "
+        f"resumed); {s['dwells_extended']} dwells extended, {s['stalls']} stalls",
         f"  recoveries                  outages resumed {rec['outages_resumed']}, "
         f"reconfigured {rec['reconfigured']}, alerts recovered {rec['alerts_recovered']}; "
         f"longest outage {s['longest_outage_s']:.2f} s",
@@ -208,6 +256,13 @@ def format_report(s: dict) -> str:
         f"  mean unattended s           faults {mm['faults']:.2f}   baseline {mm['baseline']:.2f}",
         f"  attend events               faults {s['attend_events']['faults']}   baseline "
         f"{s['attend_events']['baseline']}; false {s['false_attend_events']}",
+        f"  attend events per hour      faults {_num(rate['faults'], '.0f')}   baseline "
+        f"{_num(rate['baseline'], '.0f')}",
+        f"  attention, faults/baseline  max unattended {_num(ratio['max_unattended'], '.3f')}x "
+        f"(limit {lim['max_unattended']:g}x), attend rate {_num(ratio['attend_rate'], '.3f')} "
+        f"(limit {lim['attend_rate']:g}): " + {True: "ok", False: "FAILED",
+                                              None: "not checked (no baseline)"}[
+            s["attention_ok"]],
         f"  wire                        {s['wire']['instructions_checked']} instructions "
         f"checked, {s['wire']['goals_checked']} goals, {s['wire']['eeprom_writes']} EEPROM "
         f"writes; unsafe written: {'YES' if s['unsafe_written'] else 'no'}",
@@ -219,24 +274,59 @@ def format_report(s: dict) -> str:
     return "\n".join(lines)
 
 
+def _number(lo: float, hi: float = math.inf, *, above: bool = False):
+    """An argparse type: a number in [lo, hi] ((lo, hi] when ``above``)."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not ((v > lo if above else v >= lo) and v <= hi):
+            where = f"{'(' if above else '['}{lo:g}, {hi:g}]"
+            raise argparse.ArgumentTypeError(f"must lie in {where}, got {text}")
+        return v
+    return parse
+
+
+_positive = _number(0.0, above=True)
+_nonnegative = _number(0.0)
+_fraction = _number(0.0, 1.0)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--hours", type=float, default=8.0, help="simulated hours under faults")
-    ap.add_argument("--baseline-hours", type=float, default=None,
+    from attention.policies import policy_names
+
+    ap.add_argument("--hours", type=_nonnegative, default=8.0,
+                    help="simulated hours under faults (default 8; 0.25 is 15 minutes)")
+    ap.add_argument("--baseline-hours", type=_nonnegative, default=None,
                     help="simulated hours without faults (default: --hours)")
     ap.add_argument("--jobs", type=int, default=2, help="processes (default 2)")
     ap.add_argument("--scene", default="exp1", help="bundled scene (default exp1)")
-    ap.add_argument("--policy", default="paper")
+    ap.add_argument("--policy", default="paper", choices=policy_names(),
+                    help="selection policy (default paper)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--byte-error", type=float, default=0.01)
-    ap.add_argument("--drop", type=float, default=0.01)
-    ap.add_argument("--garbage", type=float, default=0.002)
-    ap.add_argument("--truncate", type=float, default=0.002)
-    ap.add_argument("--vanish-every", type=float, default=600.0, metavar="S")
+    ap.add_argument("--byte-error", type=_fraction, default=0.01, metavar="P",
+                    help="fraction of reply bytes corrupted (default 0.01)")
+    ap.add_argument("--drop", type=_fraction, default=0.01, metavar="P",
+                    help="fraction of replies dropped (default 0.01)")
+    ap.add_argument("--garbage", type=_fraction, default=0.002, metavar="P",
+                    help="fraction of replies with garbage before them (default 0.002)")
+    ap.add_argument("--truncate", type=_fraction, default=0.002, metavar="P",
+                    help="fraction of replies truncated (default 0.002)")
+    ap.add_argument("--vanish-every", type=_nonnegative, default=600.0, metavar="S",
+                    help="a servo vanishes every S seconds (default 600; 0: never)")
     ap.add_argument("--vanish-s", type=float, default=1.5, metavar="S",
                     help="how long a servo vanishes (default 1.5 s: within the 2 s grace "
                          "period, which a noisy line can use up)")
-    ap.add_argument("--overload-every", type=float, default=900.0, metavar="S")
+    ap.add_argument("--overload-every", type=_nonnegative, default=900.0, metavar="S",
+                    help="an overload is latched every S seconds (default 900; 0: never)")
+    ap.add_argument("--max-unattended-ratio", type=_positive, default=1.3, metavar="X",
+                    help="verdict: max unattended under faults at most X times the "
+                         "fault-free run's (default 1.3)")
+    ap.add_argument("--min-attend-rate", type=_fraction, default=0.8, metavar="F",
+                    help="verdict: attend events per hour under faults at least F of the "
+                         "fault-free rate (default 0.8)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
     base_hours = args.hours if args.baseline_hours is None else args.baseline_hours
