@@ -1,13 +1,14 @@
 """How the attention server meets an error that ended a cycle: ride it out, or end the run.
 
 :class:`FaultRider` applies the :class:`attention.faults.FaultPolicy` (docs/design.md,
-"Faults", has the reasons) to an error that ended a cycle - a lost reply inside a cycle
-never gets here, the reader rides it out as a missing sample: a communication failure
+"Faults", has the reasons) to an error that ended a cycle; a reply lost inside a cycle
+never gets here (the reader rides it out as a missing sample). A communication failure
 (an outage, a failed write) is counted and ridden out at the loop's rate until a read
 succeeds; a hardware alert is recovered or stops the run with the torque off; after an
 overload recovery the :class:`attention.server.blocker.Blocker` decides what to block; a
-lost servo or adapter ends the run with an :class:`attention.faults.FaultStop`. What a fault means and
-how long a servo may stay silent are the monitor's (:class:`attention.faults.FaultMonitor`).
+lost servo or adapter ends the run with an :class:`attention.faults.FaultStop`. What a
+fault means and how long a servo may stay silent are the monitor's
+(:class:`attention.faults.FaultMonitor`).
 """
 
 from __future__ import annotations

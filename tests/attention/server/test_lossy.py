@@ -18,6 +18,7 @@ from attention.faults import FaultPolicy
 from attention.server import STALLED, ServerListener
 from attention.trials.scenario_file import parse_scenario
 from attention.trials.simulate import Simulation
+from neck_driver.control_table import HW_OVERLOAD
 
 TWO_OBJECTS = (("a", (2.0, 1.0, 1.0)), ("b", (2.0, -1.0, 0.5)))
 TWO_TABLES = (("t1", (1.0, 0.0, 0.0)), ("t2", (2.0, 0.5, 0.0)))
@@ -192,6 +193,24 @@ def test_after_a_failed_cycle_the_coverage_tour_goes_on_with_the_fixation_it_was
     del order[failed + 1]
     n = min(len(order), len(clean.fixations))
     assert order[:n] == [tg for _, tg in clean.fixations][:n]
+
+
+def test_an_overload_while_the_head_holds_its_goal_blocks_nothing_and_the_fixation_resumes():
+    # The head dwells at a from 0.508 s to 1.508 s; the pan servo overloads at 1.0 s (a
+    # load, not a stop: the joint is at its goal). Recovered, the same fixation goes on.
+    def overload(sim):
+        sim.bus.servo(sim.config.pan.id).trip_alert(HW_OVERLOAD)
+
+    sc = scene(objects=TWO_OBJECTS)
+    log, _, f, _ = trial(sc, "round-robin", 4.0, events=[(1.0, overload)])
+    assert f["recoveries"] == 1 and f["blocked"] == 0 and f["unreachable"] == {}
+    assert [i["names"] for _, k, i in log.faults if k == "alert"] == [["overload"]]
+    assert not [u for u in log.unreachable]
+    assert f["resumed"] == 1
+    t_alert = next(t for t, k, _ in log.faults if k == "alert")
+    t_next, targets = next((t, tg) for t, tg in log.fixations if t > t_alert)
+    assert targets == ("object.a.0",)
+    assert [t for t in target_credits(log, "object.a.0") if t > t_next]
 
 
 # -- a stall short of an overload ---------------------------------------------------------
