@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from wire import WireChecker, check_history
+from wire import WireChecker, check_history  # type: ignore[import-not-found]  # conftest
 
 from attention.server import ServerListener
 from attention.trials.scenario_file import bundled_scenarios, load_scenario
@@ -117,7 +117,7 @@ class Genuine(ServerListener):
         if len(ids):
             pan, tilt = self.physical_pose()
             inside = self.sim.head.in_fovea(pan, tilt, xyz)
-            self.seen.update(ids[i] for i in np.flatnonzero(inside))
+            self.seen.update(ids[int(i)] for i in np.flatnonzero(inside))
 
     def on_attend(self, ids: Sequence[str], t: float, how: str) -> None:
         self.events += len(ids)
