@@ -1,12 +1,12 @@
 """The emulated Dynamixel bus: an independent model of X-series servos on the wire.
 
-Modules, bottom up: ``motion`` (profile timing and the joint between its hard stops),
-``servo`` (one servo: memory, access rules, instructions, alerts, test hooks), ``bus``
-(the shared line: framing, group instructions, reply timing, faults, history),
-``registry`` (named buses, ``fake://`` options, the demo pair), ``protocol_fake`` (the
-pyserial face for ``fake://NAME``), ``pty_bridge`` (a pseudo-terminal that serves a bus
-in real time to other processes; ``neck emulate`` runs it) and ``control`` (fault
-injection by text commands, ``neck emulate --control``).
+Modules, bottom up: ``motion`` (profile timing, the closed-form joint), ``memory`` (the
+control table and its write rules), ``frame`` (servo-frame ticks), ``dynamics`` (the
+model interface) with ``ideal``, ``servo`` (one servo composed of those), ``instructions``
+(what one servo does with a packet), ``faults``, ``replies`` and ``group`` (pieces of the
+line), ``bus`` (the shared line), ``registry`` (named buses, ``fake://`` options),
+``protocol_fake`` (the pyserial face), ``pty_bridge`` (a pseudo-terminal for other
+processes; ``neck emulate`` runs it) and ``control`` (fault injection by text commands).
 
 Importing this package adds it to ``serial.protocol_handler_packages``, so
 ``serial.serial_for_url("fake://demo")`` works; ``neck_driver.port`` registers it as well.
@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import serial
 
-from neck_driver.fake.bus import FakeBus, Faults, GoalEntry, HistoryEntry
+from neck_driver.fake.bus import FakeBus, GoalEntry, HistoryEntry
+from neck_driver.fake.faults import Faults
 from neck_driver.fake.motion import profile_time
 from neck_driver.fake.registry import build_bus, demo_bus, get_bus, register_bus, unregister_bus
 from neck_driver.fake.servo import EmulatedServo, ServoFault

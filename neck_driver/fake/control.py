@@ -37,7 +37,8 @@ from typing import Any, NamedTuple
 from neck_driver import protocol as p
 from neck_driver.control_table import Reg
 from neck_driver.errors import HARDWARE_ERROR_BITS, NeckError
-from neck_driver.fake.bus import FakeBus, Faults
+from neck_driver.fake.bus import FakeBus
+from neck_driver.fake.faults import Faults
 from neck_driver.fake.motion import TICKS_PER_REV, rad_to_ticks
 from neck_driver.fake.servo import ServoFault
 

@@ -22,6 +22,7 @@ from urllib.parse import urlsplit
 
 from serial.serialutil import PortNotOpenError, SerialBase, SerialException
 
+from neck_driver.fake.bus import FakeBus
 from neck_driver.fake.registry import bus_for_url
 
 _open: set = set()   # strong references: a port left open stays visible until closed
@@ -35,7 +36,8 @@ def open_ports() -> list:
 class Serial(SerialBase):
     """A serial port whose other end is an emulated Dynamixel bus."""
 
-    bus = None
+    bus: FakeBus      # set by open()
+    is_open: bool     # SerialBase's flag (untyped there)
 
     def open(self) -> None:
         if self.is_open:
@@ -46,7 +48,7 @@ class Serial(SerialBase):
         self.is_open = True
         _open.add(self)
 
-    def from_url(self, url: str):
+    def from_url(self, url: str) -> FakeBus:
         parts = urlsplit(url)
         if parts.scheme.lower() != "fake":
             raise SerialException(f"expected a fake://NAME URL, got {url!r}")

@@ -40,7 +40,8 @@ from urllib.parse import parse_qs
 
 from neck_driver.clock import RealClock, SimClock
 from neck_driver.control_table import BAUD_CODES
-from neck_driver.fake.bus import FakeBus, Faults
+from neck_driver.fake.bus import FakeBus
+from neck_driver.fake.faults import Faults
 from neck_driver.fake.servo import EmulatedServo
 
 DEMO_NAME = "demo"
@@ -119,7 +120,7 @@ def build_bus(query: str) -> FakeBus:
         if servo_id in stops:
             raise ValueError(f"stops gives servo {servo_id} twice; give one ID:LO:HI per servo")
         stops[servo_id] = stop
-    servos = []
+    servos: list[EmulatedServo] = []
     # Blank entries are skipped, as in stops (``servos=&servos=1:...``); none left is the default.
     items = [item for item in opts.get("servos", "").split(",") if item]
     for item in items or ["1:xl430-w250", "2:xl430-w250"]:
