@@ -1,12 +1,14 @@
 """``neck emulate``: serve emulated servos on a pseudo-terminal until SIGINT or SIGTERM.
 
 Contract: ``neck emulate [--servo ID=MODEL[,stops=LO:HI]]... [--baud BAUD] [--corrupt P]
-[--drop P] [--seed N] [--return-delay N] [--control]`` prints the pty device path alone on
-the first line of stdout, flushes, serves in real time, and exits 0 on SIGINT or SIGTERM. A
-bad flag is exit code 2. The default is ``--servo 1=xl430-w250 --servo 2=xl430-w250`` at
-1000000 baud. Every emulated servo gets Return Delay Time 0 unless ``--return-delay`` says
-otherwise (like ``fake://demo``); ``stops`` are hard stops in radians from the servo's
-centre (tick 2048).
+[--drop P] [--seed N] [--return-delay N] [--dynamics ideal|motor] [--control]`` prints the
+pty device path alone on the first line of stdout, flushes, serves in real time, and exits
+0 on SIGINT or SIGTERM. A bad flag is exit code 2. The default is ``--servo 1=xl430-w250
+--servo 2=xl430-w250`` at 1000000 baud. Every emulated servo gets Return Delay Time 0
+unless ``--return-delay`` says otherwise (like ``fake://demo``); ``stops`` are hard stops
+in radians from the servo's centre (tick 2048). ``--dynamics`` picks every servo's model:
+``ideal`` (default: the profile followed exactly) or ``motor`` (the firmware's PID on a DC
+motor, with lag, load, heat and supply sag; ``neck_driver.fake.motor``).
 
 ``--control`` (optional): while it serves, fault-injection commands are read from stdin,
 one per line, and each is answered by one line on stdout (``ok COMMAND`` or ``error
@@ -81,6 +83,14 @@ def _baud(text: str) -> int:
     return value
 
 
+def _dynamics(text: str) -> str:
+    from neck_driver.fake.dynamics import MODELS
+
+    if text not in MODELS:
+        raise argparse.ArgumentTypeError(f"{text!r} unknown; choose one of {', '.join(MODELS)}")
+    return text
+
+
 _return_delay = number_arg(int, lambda v: 0 <= v <= 254, "{value} is outside 0..254 (2 us units)")
 
 
@@ -138,6 +148,9 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the fault knobs")
     p.add_argument("--return-delay", type=_return_delay, default=0, metavar="N",
                    help="Return Delay Time of every servo, 2 us units (default 0)")
+    p.add_argument("--dynamics", type=_dynamics, default="ideal", metavar="MODEL",
+                   help="every servo's dynamics: ideal (default; the profile followed "
+                        "exactly) or motor (PID, DC motor, load, heat, supply sag)")
     p.add_argument("--control", action="store_true",
                    help="read fault-injection commands from stdin while serving (below)")
     p.set_defaults(func=run, _parser=p)
@@ -161,7 +174,8 @@ def run(args) -> int:
     from neck_driver.fake.pty_bridge import PtyBridge
 
     bus = FakeBus([EmulatedServo(i, model, baud=args.baud, return_delay=args.return_delay,
-                                 stops=stops) for i, model, stops in servos],
+                                 stops=stops, dynamics=args.dynamics)
+                   for i, model, stops in servos],
                   clock=RealClock(), seed=args.seed,
                   faults=Faults(drop=args.drop, corrupt=args.corrupt))
     stop = threading.Event()
@@ -173,7 +187,8 @@ def run(args) -> int:
         print(bridge.path, flush=True)
         print(f"emulating {len(servos)} servo(s) "
               + ", ".join(f"{i}={m}" for i, m, _ in servos)
-              + f" at {args.baud} baud on {bridge.path}; Ctrl-C or SIGTERM stops",
+              + f" at {args.baud} baud ({args.dynamics} dynamics) on {bridge.path}; "
+              "Ctrl-C or SIGTERM stops",
               file=sys.stderr, flush=True)
         if args.control:
             control = threading.Thread(target=_serve_control, args=(bus, stop, stdin_fd),

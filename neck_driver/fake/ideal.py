@@ -10,8 +10,8 @@ after ``overload_time`` seconds of continuous pushing, when Shutdown enables it.
 from __future__ import annotations
 
 from neck_driver.control_table import HW_OVERLOAD, Reg
-from neck_driver.fake.dynamics import Reading
 from neck_driver.fake.memory import ControlMemory
+from neck_driver.fake.model import Reading, ServoFault
 from neck_driver.fake.motion import Joint, Profile, Trajectory
 
 _MOVING_LOAD = 30     # 0.1 % units while a profile runs
@@ -107,3 +107,7 @@ class IdealDynamics:
 
     def set_supply(self, volts: float) -> None:
         self._voltage = int(round(volts * 10))
+
+    def set_external_torque(self, newton_metres: float) -> None:
+        raise ServoFault("the ideal model has no torques; build the servo with "
+                         "dynamics='motor'")

@@ -32,7 +32,7 @@ from neck_driver.control_table import (
     Register,
     control_table,
 )
-from neck_driver.fake.dynamics import Reading
+from neck_driver.fake.model import Reading
 from neck_driver.fake.motion import VELOCITY_UNIT
 
 EXTENDED_RANGE = 1_048_575
@@ -113,9 +113,14 @@ class ControlMemory:
             self.set(reg, value)
 
     def ram_defaults(self) -> None:
+        """RAM at boot: the table's defaults; Goal PWM (and Goal Current) start at their
+        limit, "Initial Value of [PWM Limit(36)]" (e-manual, Goal PWM)."""
         for r in self.table:
             if not r.eeprom:
                 self.set(r.reg, r.default)
+        self.set(Reg.GOAL_PWM, self.get(Reg.PWM_LIMIT))
+        if Reg.GOAL_CURRENT in self._r:
+            self.set(Reg.GOAL_CURRENT, self.get(Reg.CURRENT_LIMIT))
 
     def write_live(self, r: Reading, offset: int, t: float) -> None:
         """Write a model's reading into the live registers (Present Position ...) at ``t``;

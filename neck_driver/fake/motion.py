@@ -314,8 +314,10 @@ class Joint:
         self._crossing = None
         self.traj = Trajectory.hold(t, x)
 
-    def move_to(self, t: float, target: float, profile: Profile) -> None:
-        x, v = self.state(t)
+    def move_to(self, t: float, target: float, profile: Profile,
+                start: tuple[float, float] | None = None) -> None:
+        """Plan a move to ``target`` from the present state, or from ``start`` (x, v)."""
+        x, v = self.state(t) if start is None else start
         self.push = None
         self._last_profile = profile
         if profile.time_based:
@@ -332,6 +334,12 @@ class Joint:
         else:
             traj = plan(t, x, v, target, profile.vmax, profile.amax, profile.kind)
         self._follow(traj)
+
+    def rest_at(self, t: float, x: float) -> None:
+        """Rest at ``x`` from ``t`` on (torque and stops unchanged; nothing is clamped)."""
+        self.push = None
+        self._crossing = None
+        self.traj = Trajectory.hold(t, x)
 
     def nudge(self, delta: float) -> float:
         """Move the resting horn by hand (torque off); the stops still bound it."""

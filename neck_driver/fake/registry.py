@@ -19,6 +19,10 @@ not registered yet, and the bus is then registered under NAME so reopening share
 ``wire_time``   1 to add wire time at the baud to every packet (default 0)
 ``clock``       ``real`` (default) or ``sim`` (a fresh ``SimClock``; reach it with
                 ``get_bus(NAME).clock``)
+``dynamics``    every servo's model: ``ideal`` (default, exact) or ``motor`` (PID, motor,
+                load, heat; ``neck_driver.fake.motor``)
+``load``        what the horns carry under ``dynamics=motor``: ``horn`` (default) or
+                ``camera``
 ==============  ======================================================================
 
 Example: ``fake://x?servos=1:xl430-w250,2:xm430-w350&baud=57600&drop=0.01&seed=3``.
@@ -41,12 +45,14 @@ from urllib.parse import parse_qs
 from neck_driver.clock import RealClock, SimClock
 from neck_driver.control_table import BAUD_CODES
 from neck_driver.fake.bus import FakeBus
+from neck_driver.fake.dynamics import check_name
 from neck_driver.fake.faults import Faults
+from neck_driver.fake.plant import load_by_name
 from neck_driver.fake.servo import EmulatedServo
 
 DEMO_NAME = "demo"
 _OPTIONS = {"servos", "baud", "return_delay", "stops", "drop", "corrupt", "garbage",
-            "truncate", "seed", "wire_time", "clock"}
+            "truncate", "seed", "wire_time", "clock", "dynamics", "load"}
 _LISTS = ("servos", "stops")  # lists of per-servo entries: repeating the key adds entries
 
 _lock = threading.Lock()
@@ -120,6 +126,9 @@ def build_bus(query: str) -> FakeBus:
         if servo_id in stops:
             raise ValueError(f"stops gives servo {servo_id} twice; give one ID:LO:HI per servo")
         stops[servo_id] = stop
+    dynamics = check_name(opts.get("dynamics", "ideal"))
+    load = opts.get("load", "horn")
+    load_by_name(load)
     servos: list[EmulatedServo] = []
     # Blank entries are skipped, as in stops (``servos=&servos=1:...``); none left is the default.
     items = [item for item in opts.get("servos", "").split(",") if item]
@@ -133,7 +142,7 @@ def build_bus(query: str) -> FakeBus:
             raise ValueError(f"servos lists ID {servo_id} twice; give each servo once")
         model_key: str | int = int(model) if model.isdigit() else model
         servos.append(EmulatedServo(servo_id, model_key, baud=baud, return_delay=delay,
-                                    stops=stops.get(servo_id)))
+                                    stops=stops.get(servo_id), dynamics=dynamics, load=load))
     strays = sorted(set(stops) - {s.id for s in servos})
     if strays:
         raise ValueError(f"stops for servo(s) {strays}, which are not on the bus (servos: "

@@ -1,17 +1,11 @@
 """One emulated X-series servo: its registers mapped onto a dynamics model, alarms, hooks.
 
 ``EmulatedServo`` composes the control-table memory and its write rules (``memory``), the
-servo frame (``frame``), a dynamics model (``ideal``) and the Bus Watchdog, and applies
-the side effects of accepted writes. What each instruction means is ``instructions``';
-the line is ``bus``'s. It never imports ``dynamixel_sdk``.
-
-Rules where the e-manual is silent or we simplify: Torque Enable 0 -> 1 sets Goal Position
-to Present Position (enabling never jumps); with an alert latched it is accepted but
-torque stays off. Hardware conditions latch (torque off, Hardware Error Status bit, alert
-bit in every status) only when their Shutdown bit is set; ``trip_alert`` forces them.
-Watchdog expiry holds the present position; the register then reads -1 and goal writes are
-Data Range Errors until 0 is written. ID and Baud Rate changes take effect after the
-status reply; a new Status Return Level already decides whether its own write is answered.
+servo frame (``frame``), a dynamics model (``dynamics``: ideal or motor) and the Bus
+Watchdog, and applies the side effects of accepted writes; ``instructions`` decodes the
+packets, ``bus`` owns the line. Alarms latch (torque off, Hardware Error Status, the alert
+bit) only when Shutdown enables them; ``trip_alert`` forces them. The rules chosen where
+the e-manual is silent are listed in docs/design.md, "Emulator". No ``dynamixel_sdk``.
 """
 
 from __future__ import annotations
@@ -39,21 +33,18 @@ from neck_driver.control_table import (
     Register,
     model_by_name,
 )
-from neck_driver.fake.dynamics import CONFIG_REGS, Dynamics
+from neck_driver.fake.dynamics import check_name, make_dynamics
 from neck_driver.fake.frame import Frame
-from neck_driver.fake.ideal import IdealDynamics
 from neck_driver.fake.instructions import answers
 from neck_driver.fake.memory import LIVE_FROM, ControlMemory
+from neck_driver.fake.model import CONFIG_REGS, Dynamics, ServoFault
 from neck_driver.fake.motion import time_profile, velocity_profile
+from neck_driver.fake.plant import Load, Supply
 from neck_driver.fake.watchdog import BusWatchdog
 
 _POSITION_MODES = (MODE_POSITION, MODE_EXTENDED_POSITION, MODE_CURRENT_POSITION)
 P = ParamSpec("P")
 R = TypeVar("R")
-
-
-class ServoFault(RuntimeError):
-    """A test hook was used in a state where a real servo would not allow it."""
 
 
 def _locked(method: Callable[Concatenate[EmulatedServo, P], R]
@@ -81,8 +72,10 @@ class EmulatedServo:
                  stops: tuple[float, float] | None = None, return_delay: int | None = None,
                  firmware: int = 48, position: float = 2048.0, temperature: int = 30,
                  overload_time: float = 2.0, registers: dict[Reg, int] | None = None,
-                 clock: Clock | None = None):
+                 clock: Clock | None = None, dynamics: str = "ideal",
+                 load: str | Load = "horn", supply: Supply | None = None):
         info = MODELS[model] if isinstance(model, int) else model_by_name(model)
+        self.dynamics_name = check_name(dynamics)
         if not 0 <= servo_id <= p.MAX_ID:
             raise ValueError(f"servo id {servo_id} outside 0..{p.MAX_ID}")
         if baud not in BAUD_CODES:
@@ -109,9 +102,9 @@ class EmulatedServo:
             m.set(reg, value)
         self._sync_cache()
         lo, hi = self.frame.bounds()
-        self.dynamics: Dynamics = IdealDynamics(
-            self.frame.to_servo(position), lo, hi, overload_time=overload_time,
-            temperature=temperature, voltage=self.table[Reg.PRESENT_INPUT_VOLTAGE].default)
+        self.dynamics: Dynamics = make_dynamics(
+            dynamics, info, self.frame.to_servo(position), lo, hi, overload_time=overload_time,
+            temperature=temperature, load=load, supply=supply)
         self.dynamics.configure(m)
         m.set(Reg.GOAL_POSITION, self._present_ticks(self._t))
 
@@ -358,27 +351,34 @@ class EmulatedServo:
         self.dynamics.nudge(f.to_servo(target) - f.to_servo(x_phys))
         return self._present_ticks(t)
 
+    def _trip_if(self, flag: int, condition: bool, t: float) -> None:
+        if condition and self.memory.get(Reg.SHUTDOWN) & flag:
+            self._latch(flag, t)
+
     @_locked
     def set_temperature(self, celsius: int) -> None:
-        """Set Present Temperature; above Temperature Limit it trips overheating if enabled."""
+        """Set Present Temperature (the motor model then cools from there); above
+        Temperature Limit it trips overheating if Shutdown enables it."""
         t = self.clock.now()
         self.sync(t)
         self.dynamics.set_temperature(celsius)
-        m = self.memory
-        if celsius > m.get(Reg.TEMPERATURE_LIMIT) and m.get(Reg.SHUTDOWN) & HW_OVERHEATING:
-            self._latch(HW_OVERHEATING, t)
+        self._trip_if(HW_OVERHEATING, celsius > self.memory.get(Reg.TEMPERATURE_LIMIT), t)
 
     @_locked
     def set_voltage(self, volts: float) -> None:
-        """Set the supply voltage; outside the voltage limits it trips if enabled."""
+        """Set the supply voltage; outside the voltage limits it trips if Shutdown enables it."""
         t = self.clock.now()
         self.sync(t)
         self.dynamics.set_supply(volts)
-        m = self.memory
-        tenths = int(round(volts * 10))
-        lo, hi = m.get(Reg.MIN_VOLTAGE_LIMIT), m.get(Reg.MAX_VOLTAGE_LIMIT)
-        if not lo <= tenths <= hi and m.get(Reg.SHUTDOWN) & HW_INPUT_VOLTAGE:
-            self._latch(HW_INPUT_VOLTAGE, t)
+        lo, hi = self.memory.get(Reg.MIN_VOLTAGE_LIMIT), self.memory.get(Reg.MAX_VOLTAGE_LIMIT)
+        self._trip_if(HW_INPUT_VOLTAGE, not lo <= round(volts * 10) <= hi, t)
+
+    @_locked
+    def set_external_torque(self, newton_metres: float) -> None:
+        """A constant torque on the horn from outside (a hand, gravity, a dynamometer), N m,
+        positive in the servo's positive direction; the motor model only (ServoFault)."""
+        self.sync(self.clock.now())
+        self.dynamics.set_external_torque(newton_metres)
 
     @_locked
     def trip_alert(self, flags: int = HW_OVERLOAD) -> None:

@@ -116,3 +116,31 @@ def test_in_process_bridge_honours_the_clients_baud():
             s.write(ping)
             assert s.read(14) == b""
         assert bridge.error is None
+
+
+def test_neck_emulate_runs_the_motor_model_on_request(emulator):
+    proc, path = emulator("--servo", "1=xl430-w250", "--dynamics", "motor")
+    port = UrlPort(path)
+    assert port.openPort()
+    ph = PacketHandler(2.0)
+    try:
+        assert ph.write1ByteTxRx(port, 1, 64, 1) == (COMM_SUCCESS, 0)
+        assert ph.write4ByteTxRx(port, 1, 116, 2048 + 1024) == (COMM_SUCCESS, 0)
+        position, result, _ = ph.read4ByteTxRx(port, 1, 132)
+        assert result == COMM_SUCCESS and position < 2048 + 512    # the motor takes its time
+        deadline = time.monotonic() + 3
+        while time.monotonic() < deadline and abs(position - (2048 + 1024)) > 10:
+            time.sleep(0.02)
+            position = ph.read4ByteTxRx(port, 1, 132)[0]
+        assert abs(position - (2048 + 1024)) <= 10
+    finally:
+        port.closePort()
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(10) == 0
+
+
+def test_neck_emulate_refuses_an_unknown_dynamics_model():
+    proc = neck("emulate", "--dynamics", "warp")
+    out, err = proc.communicate(timeout=20)
+    assert proc.returncode == 2
+    assert out == "" and "error" in err
