@@ -174,13 +174,18 @@ def read_us(dynamics: str, count: int = 3000) -> float:
     return (time.process_time() - c0) / count * 1e6
 
 
-def trial_s(dynamics: str, duration: float = 120.0) -> float:
+def trial(dynamics: str, duration: float = 120.0) -> tuple[float, dict]:
+    """(wall s, max unattended seen / observed s and attended count) of one trial."""
     from attention.scenario import bundled_scenarios, load_scenario
     from attention.simulate import simulate
 
     scenario = load_scenario(bundled_scenarios()["exp1"])
     opts = {name: {"dynamics": dynamics} for name in ("pan", "tilt")}
-    return simulate(scenario, "paper", duration=duration, servo_options=opts).wall_s
+    result = simulate(scenario, "paper", duration=duration, servo_options=opts)
+    s = result.summary()
+    return result.wall_s, {"max_seen_s": round(s["unattended_s"]["max"], 3),
+                           "max_observed_s": round(s["unattended_observed_s"]["max"], 3),
+                           "attended": s["attended"]}
 
 
 def step_response(model: str, p_gain: int | None = None, size: int = 256) -> dict:
@@ -251,17 +256,19 @@ def torque_speed(model: str, volts: float) -> dict:
                        for t, w in zip(loads, speeds)]}
 
 
-def bench_motor(trial: bool) -> dict:
+def bench_motor(with_trial: bool) -> dict:
     out: dict = {}
     for dyn in ("ideal", "motor"):
         out[f"{dyn}_moving_cpu_ms_per_sim_s"] = round(1e3 * cpu_per_sim_second(dyn, True), 3)
         out[f"{dyn}_holding_cpu_ms_per_sim_s"] = round(1e3 * cpu_per_sim_second(dyn, False), 3)
         out[f"{dyn}_read_after_10ms_us"] = round(read_us(dyn), 2)
-    if trial:
+    if with_trial:
         walls: dict[str, list[float]] = {"ideal": [], "motor": []}
         for _ in range(2):                         # interleaved; the best of two each
             for dyn in walls:
-                walls[dyn].append(trial_s(dyn))
+                wall, metrics = trial(dyn)
+                walls[dyn].append(wall)
+                out[f"trial_120s_{dyn}_metrics"] = metrics
         out["trial_120s_ideal_wall_s"] = round(min(walls["ideal"]), 3)
         out["trial_120s_motor_wall_s"] = round(min(walls["motor"]), 3)
         out["trial_ratio"] = round(min(walls["motor"]) / min(walls["ideal"]), 3)
@@ -283,6 +290,8 @@ def print_motor(m: dict) -> None:
     if "trial_ratio" in m:
         print(f"  120 s attention trial: ideal {m['trial_120s_ideal_wall_s']:.2f} s, motor "
               f"{m['trial_120s_motor_wall_s']:.2f} s wall: {m['trial_ratio']:.2f} x (aim < 2)")
+        for dyn in ("ideal", "motor"):
+            print(f"    {dyn}: {m[f'trial_120s_{dyn}_metrics']}")
     for model in ("xl430-w250", "xm430-w350"):
         r = m[model]
         for name in ("step_256", "step_256_8x_p"):

@@ -17,7 +17,6 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from neck_driver import protocol as p
-from neck_driver.control_table import Reg
 
 if TYPE_CHECKING:
     from neck_driver.fake.servo import EmulatedServo
@@ -40,7 +39,7 @@ def answers(status_level: int, instruction: int) -> bool:
 
 def ping_params(servo: EmulatedServo) -> bytes:
     """Model Number (2 bytes) and Firmware Version: a ping's status parameters."""
-    return servo.memory.get(Reg.MODEL_NUMBER).to_bytes(2, "little") + bytes((servo.firmware,))
+    return bytes(servo.memory.mem[0:2]) + bytes((servo.firmware,))   # Model Number at 0
 
 
 def execute(servo: EmulatedServo, inst: p.Instruction, t: float) -> tuple[int, bytes] | None:
