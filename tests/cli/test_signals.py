@@ -43,16 +43,20 @@ def registers(path: str) -> dict[int, dict[Reg, int]]:
     """The watched registers of servos 1 and 2, read through a bus of the test's own."""
     with DynamixelBus.open(path) as bus:
         return {sid: {r: bus.read(sid, r) for r in (*WATCHED, Reg.GOAL_POSITION,
-                                                    Reg.PRESENT_POSITION, Reg.MOVING)}
+                                                    Reg.PRESENT_POSITION, Reg.MOVING,
+                                                    Reg.MOVING_STATUS)}
                 for sid in (1, 2)}
 
 
 def still(path: str) -> dict[int, dict[Reg, int]]:
-    """The registers once both servos have stopped moving (a stopped joint brakes first)."""
+    """The registers once both servos have stopped moving (a stopped joint brakes first).
+
+    Moving (122) clears below the Moving Threshold while the profile still creeps on, so the
+    profile's own bit (Moving Status bit 1) must be clear too."""
     deadline = time.monotonic() + 10.0
     while True:
         regs = registers(path)
-        if not any(r[Reg.MOVING] for r in regs.values()):
+        if not any(r[Reg.MOVING] or r[Reg.MOVING_STATUS] & 0x02 for r in regs.values()):
             return regs
         assert time.monotonic() < deadline, regs
         time.sleep(0.2)
