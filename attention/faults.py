@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import logging
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -51,7 +52,7 @@ from neck_driver.errors import (
 )
 
 __all__ = ["FaultPolicy", "FaultMonitor", "FaultStop", "ServoLost", "AdapterLost", "AlertStop",
-           "AlertRecord", "classify"]
+           "GraphLost", "AlertRecord", "classify", "graph_health_hook"]
 
 logger = logging.getLogger("attention.faults")
 
@@ -85,6 +86,29 @@ class AdapterLost(FaultStop):
     def __init__(self, message: str = "", *, port: str | None = None):
         super().__init__(message)
         self.port = port
+
+
+class GraphLost(FaultStop):
+    """The knowledge graph no longer follows its peers (a replica whose merging failed): the
+    head would go on attending to a stale picture, so the run ends."""
+
+    kind = "kg_replica"
+
+
+def graph_health_hook(graph: Any) -> Callable[[float], None] | None:
+    """A tick hook that ends the run with :class:`GraphLost` once ``graph.check_health()``
+    raises; ``None`` for a graph without that check (an in-process graph cannot fail so)."""
+    check = getattr(graph, "check_health", None)
+    if not callable(check):
+        return None
+
+    def hook(now: float) -> None:
+        try:
+            check()
+        except Exception as exc:
+            raise GraphLost(str(exc)) from exc
+
+    return hook
 
 
 class AlertStop(FaultStop):

@@ -22,7 +22,7 @@ from typing import Any
 from neck_driver.errors import NeckError
 
 from .clients import make_clients
-from .faults import AdapterLost, AlertStop, FaultPolicy, FaultStop, ServoLost
+from .faults import AdapterLost, AlertStop, FaultPolicy, FaultStop, ServoLost, graph_health_hook
 from .kinematics import HeadModel
 from .metrics import Metrics
 from .policies import Policy, make_policy, policy_names
@@ -264,6 +264,9 @@ class AttentionSystem:
             run.metrics.start(run.t0)
             if self.scenario is not None:
                 server.tick_hooks.append(self.scenario.tick_hook(self.graph, run.t0))
+            health = graph_health_hook(self.graph)
+            if health is not None:     # a replica that stopped merging ends the run
+                server.tick_hooks.append(health)
             server.tick_hooks.extend(self.hooks)
             run.clients = make_clients(self.graph, server, clock=self.clock,
                                        points=self.client_points, types=self.client_types,

@@ -42,7 +42,7 @@ from typing import Any
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # the same parser, before it joined the standard library
-    import tomli as tomllib  # type: ignore[import-not-found]
+    import tomli as tomllib
 
 import tomli_w
 

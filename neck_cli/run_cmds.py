@@ -305,10 +305,8 @@ def _attend(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
     from neck_cli.attention_cmds import summary_reporters
 
     # The scenario's own content defines the bound, on a shared graph too.
-    # A replica whose merging thread died no longer follows its peers: end the run.
     system = AttentionSystem(graph, neck, cfg, args.policy, neck.clock, scenario=scenario,
-                             reporters=summary_reporters(),
-                             hooks=[lambda now: graph.check_health()] if kg_info else ())
+                             reporters=summary_reporters())
     try:
         system.start(duration)
     except Exception as exc:

@@ -268,4 +268,5 @@ def test_neck_run_ends_with_exit_1_and_the_error_when_its_merging_thread_dies():
             proc.communicate()
     assert proc.returncode == 1, err
     summary = json.loads(out)
-    assert summary["error"]["type"] == "ReplicaFailed" and summary["stopped"] == "fault"
+    assert summary["error"]["type"] == "GraphLost" and summary["error"]["kind"] == "kg_replica"
+    assert summary["stopped"] == "fault"
