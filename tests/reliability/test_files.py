@@ -21,19 +21,24 @@ import math
 import os
 import random
 import signal
+import sys
 import time
 from pathlib import Path
 
 import pytest
 import strategies as sts
 import tomli_w
-import tomllib
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from attention.trials.scenario_file import ScenarioError, bundled_scenarios, load_scenario
 from neck_driver.config import HeadConfig, default_config, dumps_config, load_config, save_config
 from neck_driver.errors import ConfigError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10: the backport (a dependency there)
+    import tomli as tomllib
 
 HYP = dict(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                  HealthCheck.too_slow])
