@@ -337,9 +337,14 @@ def test_a_writer_killed_at_any_moment_leaves_the_old_or_the_new_file(tmp_path, 
     rng = random.Random(writer)
     seen = set()
     kill = 0
-    # Under load the kills can keep landing on one version; keep going until both were seen.
+    # Under load the child writes slower than the parent measured, and the kills can keep
+    # landing before its first write ends: keep going until both versions were seen, giving
+    # the child twice as long after every 25 kills that saw only one.
+    scale = 1.0
     while kill < 25 or (seen != {0, 1} and kill < 400):
         kill += 1
+        if kill % 25 == 0 and seen != {0, 1}:
+            scale = min(scale * 2.0, 64.0)
         r, w = os.pipe()
         pid = os.fork()
         if pid == 0:  # the child: write until killed
@@ -351,7 +356,7 @@ def test_a_writer_killed_at_any_moment_leaves_the_old_or_the_new_file(tmp_path, 
         os.close(w)
         try:
             assert os.read(r, 1) == b"r"
-            time.sleep(rng.uniform(0.0, 2.0 * pair))
+            time.sleep(rng.uniform(0.0, 2.0 * pair * scale))
             os.kill(pid, signal.SIGKILL)
             _, status = os.waitpid(pid, 0)
             assert os.WIFSIGNALED(status), "the writer died by itself"
