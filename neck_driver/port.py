@@ -13,7 +13,6 @@ import errno
 import math
 import os
 import threading
-import time
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -233,7 +232,7 @@ class NeckPort(PortHandler):
         # write() returns once the bytes are queued, not sent. A packet without a status (a
         # Sync Write) may still be on the wire when the next one is written, and that one's
         # reply can only come after it: its deadline must include the backlog.
-        now = time.monotonic()
+        now = self._time()
         self._backlog_s = max(0.0, self._line_free_at - now)
         self._line_free_at = now + self._backlog_s + len(data) * BITS_PER_BYTE / self.baudrate
         self._tx_bytes = len(data)
@@ -261,7 +260,7 @@ class NeckPort(PortHandler):
 
     def _arm(self, seconds: float) -> None:
         self.last_timeout_s = seconds
-        self.packet_start_time = time.monotonic()
+        self.packet_start_time = self._time()
         self._deadline = self.packet_start_time + seconds
         self._expired = False
         # Changing a real port's timeout reconfigures the tty (termios), so only do it when
@@ -273,7 +272,7 @@ class NeckPort(PortHandler):
     def readPort(self, length):  # noqa: N802
         if length <= 0:
             return b""
-        if self._expired or time.monotonic() >= self._deadline:
+        if self._expired or self._time() >= self._deadline:
             self._expire()
             n = min(self._late, length, self.ser.in_waiting)
             data = self.ser.read(n) if n > 0 else b""
@@ -281,7 +280,7 @@ class NeckPort(PortHandler):
             return data
         # Clamped: the deadline may pass between the check above and this line (a busy
         # machine), and pyserial refuses a negative timeout.
-        remaining = max(0.0, self._deadline - time.monotonic())
+        remaining = max(0.0, self._deadline - self._time())
         if remaining < 0.5 * self._read_timeout:
             # Late in a long budget (a scan): do not let one read overrun the deadline.
             self.ser.timeout = remaining
@@ -292,7 +291,7 @@ class NeckPort(PortHandler):
             # backlog any more. (Without this, a loop faster than the wire - any loop on an
             # emulated bus - piles up a backlog that no line has, and budgets grow without
             # bound.)
-            self._line_free_at = min(self._line_free_at, time.monotonic())
+            self._line_free_at = min(self._line_free_at, self._time())
         if len(data) < length:
             # The read blocked until its timeout (or the emulator has nothing more to give
             # on a simulated clock): nothing more will come for this packet.
@@ -309,16 +308,16 @@ class NeckPort(PortHandler):
             self._late = self.ser.in_waiting
 
     def isPacketTimeout(self):  # noqa: N802
-        if self._expired or time.monotonic() >= self._deadline:
+        if self._expired or self._time() >= self._deadline:
             self._expire()
             return True
         return False
 
     def getCurrentTime(self):  # noqa: N802
-        return time.monotonic() * 1000.0
+        return self._time() * 1000.0
 
     def getTimeSinceStart(self):  # noqa: N802
-        return (time.monotonic() - self.packet_start_time) * 1000.0
+        return (self._time() - self.packet_start_time) * 1000.0
 
     # -- helpers for the bus -----------------------------------------------------------------
 
@@ -328,6 +327,11 @@ class NeckPort(PortHandler):
         simulated clock), else the real clock."""
         clock = getattr(self.ser, "clock", None)
         return clock if clock is not None else self._real_clock
+
+    def _time(self) -> float:
+        # Deadlines run on the line's own clock: on a simulated line, time passes only when
+        # the emulator says so, so a busy host can never make a reply late.
+        return self.clock.now()
 
     def discard_input(self) -> None:
         self.clearPort()
