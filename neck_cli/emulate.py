@@ -1,10 +1,14 @@
 """``neck emulate``: serve emulated servos on a pseudo-terminal until SIGINT or SIGTERM.
 
     neck emulate [--servo ID=MODEL[,stops=LO:HI]]... [--baud BAUD] [--corrupt P] [--drop P]
-                 [--seed N] [--return-delay N] [--control]
+                 [--seed N] [--return-delay N] [--dynamics ideal|motor] [--control]
+
+``--dynamics`` picks every servo's model: ``ideal`` (default: the profile followed exactly)
+or ``motor`` (the firmware's PID on a DC motor, with lag, load, heat and supply sag;
+``neck_driver.fake.motor``).
 
 The pty path goes alone on stdout's first line. Defaults: two XL430-W250 (IDs 1, 2) at 1
-Mbps with Return Delay 0. ``--control`` reads ``neck_driver.fake.control``'s fault commands
+Mbps with Return Delay 0 and the hard stops of a pan-tilt (``DEFAULT_SERVOS``). ``--control`` reads ``neck_driver.fake.control``'s fault commands
 from stdin, one reply line each; a bad one never stops the emulator (``docs/design.md``,
 Command line: neck emulate --control).
 """
@@ -22,8 +26,11 @@ import threading
 from neck_cli.common import number_arg
 from neck_driver.control_table import BAUD_CODES, MODEL_BY_NAME
 
-DEFAULT_SERVOS = ("1=xl430-w250", "2=xl430-w250")
+# A real pan-tilt's hard stops, a little (0.1 rad) beyond the default head file's limits
+# (pan -1.9..1.9, tilt -1.3..0.6), so a calibration of the default head finds them.
+DEFAULT_SERVOS = ("1=xl430-w250,stops=-2.0:2.0", "2=xl430-w250,stops=-1.4:0.7")
 _POLL_S = 0.2    # how often the control reader looks at the stop event
+MAX_LINE = 4096  # bytes of a control command line; a longer one is dropped, not buffered
 
 
 def control_epilog() -> str:
@@ -62,6 +69,14 @@ def _baud(text: str) -> int:
             f"{value} is not a Dynamixel baud rate; choose one of "
             + ", ".join(str(b) for b in sorted(BAUD_CODES)))
     return value
+
+
+def _dynamics(text: str) -> str:
+    from neck_driver.fake.dynamics import MODELS
+
+    if text not in MODELS:
+        raise argparse.ArgumentTypeError(f"{text!r} unknown; choose one of {', '.join(MODELS)}")
+    return text
 
 
 _return_delay = number_arg(int, lambda v: 0 <= v <= 254, "{value} is outside 0..254 (2 us units)")
@@ -121,6 +136,9 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the fault knobs")
     p.add_argument("--return-delay", type=_return_delay, default=0, metavar="N",
                    help="Return Delay Time of every servo, 2 us units (default 0)")
+    p.add_argument("--dynamics", type=_dynamics, default="ideal", metavar="MODEL",
+                   help="every servo's dynamics: ideal (default; the profile followed "
+                        "exactly) or motor (PID, DC motor, load, heat, supply sag)")
     p.add_argument("--control", action="store_true",
                    help="read fault-injection commands from stdin while serving (below)")
     p.set_defaults(func=run, _parser=p)
@@ -144,7 +162,8 @@ def run(args) -> int:
     from neck_driver.fake.pty_bridge import PtyBridge
 
     bus = FakeBus([EmulatedServo(i, model, baud=args.baud, return_delay=args.return_delay,
-                                 stops=stops) for i, model, stops in servos],
+                                 stops=stops, dynamics=args.dynamics)
+                   for i, model, stops in servos],
                   clock=RealClock(), seed=args.seed,
                   faults=Faults(drop=args.drop, corrupt=args.corrupt))
     stop = threading.Event()
@@ -156,7 +175,8 @@ def run(args) -> int:
         print(bridge.path, flush=True)
         print(f"emulating {len(servos)} servo(s) "
               + ", ".join(f"{i}={m}" for i, m, _ in servos)
-              + f" at {args.baud} baud on {bridge.path}; Ctrl-C or SIGTERM stops",
+              + f" at {args.baud} baud ({args.dynamics} dynamics) on {bridge.path}; "
+              "Ctrl-C or SIGTERM stops",
               file=sys.stderr, flush=True)
         if args.control:
             control = threading.Thread(target=_serve_control, args=(bus, stop, stdin_fd),
@@ -179,6 +199,7 @@ def run(args) -> int:
 def _serve_control(bus, stop: threading.Event, fd: int) -> None:
     """Answer the commands on ``fd`` until ``stop``; EOF ends reading, not serving."""
     pending = b""
+    overlong = 0        # bytes of a line too long to be a command, dropped as they come
     while not stop.is_set():
         # select with a timeout, not a blocking read: the thread must see ``stop``.
         if not select.select([fd], [], [], _POLL_S)[0]:
@@ -192,7 +213,15 @@ def _serve_control(bus, stop: threading.Event, fd: int) -> None:
         for raw in lines:
             if stop.is_set():
                 return
-            _reply(bus, stop, raw.decode("utf-8", "replace"))
+            if overlong:
+                _say(f"error a line of {overlong + len(raw)} bytes is no command (at most "
+                     f"{MAX_LINE} bytes); ignored")
+                overlong = 0
+            else:
+                _reply(bus, stop, raw.decode("utf-8", "replace"))
+        if len(pending) > MAX_LINE:   # memory stays bounded whatever comes on stdin
+            overlong += len(pending)
+            pending = b""
         if not chunk:
             return
 
@@ -204,8 +233,11 @@ def _reply(bus, stop: threading.Event, line: str) -> None:
         reply = respond(bus, line, wait=stop.wait)
     except Exception as exc:  # a bad command must never stop the emulator
         reply = f"error {line.strip()!r} failed: {exc!r}"
-    if reply is None:
-        return
+    if reply is not None:
+        _say(reply)
+
+
+def _say(reply: str) -> None:
     try:
         print(reply, flush=True)
     except (OSError, ValueError):

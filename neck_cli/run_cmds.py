@@ -4,8 +4,8 @@
              [--kg-name NAME [--kg-listen EP]... [--kg-connect EP]... [--kg-scouting]
                              [--kg-allow-remote] [--kg-config FILE]]
 
-Ctrl-C or SIGTERM stop it at its next tick and bring the head to rest, a clean end (exit
-0); bad input is exit 2 before anything moves (``docs/design.md``, Command line: neck run).
+Ctrl-C, SIGTERM or SIGHUP stop it at its next tick and bring the head to rest, then it
+exits 128 + the signal; bad input is exit 2 before anything moves (``docs/design.md``, Command line: neck run).
 """
 
 from __future__ import annotations
@@ -15,11 +15,12 @@ import json
 import logging
 import math
 import shutil
-import signal
 import sys
 import threading
 
+from neck_cli.common import scenario_arg
 from neck_cli.exits import EXIT_FAIL, EXIT_OK, EXIT_USAGE, guard
+from neck_cli.signals import calling, signal_name
 
 PLAIN_EVERY_S = 10.0     # status lines when stderr is not a terminal
 REFRESH_S = 0.2          # the live status line
@@ -35,7 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "`neck emulate` prints, or fake://demo: its events fire at their "
                     "wall-clock times and the attention system drives the neck. Ctrl-C "
                     "stops it; the head goes to rest and the summary is printed.")
-    p.add_argument("scenario", metavar="SCENARIO",
+    p.add_argument("scenario", metavar="SCENARIO", type=scenario_arg,
                    help="scenario file, or a bundled scene (as for `neck simulate`)")
     add_port_option(p)
     p.add_argument("--config", metavar="FILE",
@@ -49,7 +50,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     kg = p.add_argument_group(
         "shared graph (Zenoh)",
         "run on a replicated graph that planners in other processes write "
-        "(needs the zenoh extra: pip install 'neck[zenoh]')")
+        "(needs the zenoh extra: pip install -e '.[zenoh]' from the checkout)")
     kg.add_argument("--kg-name", metavar="NAME",
                     help="join the replicated graph NAME (its Zenoh key prefix) instead of "
                          "using an in-process graph; the scenario seeds it only if it is empty")
@@ -275,9 +276,6 @@ def _graph(args, scenario, shared):
 
 
 def _run(args, scenario, cfg, neck, duration: float, graph, kg_info) -> int:
-    from attention.system import AttentionSystem
-    from neck_cli.attention_cmds import summary_reporters
-
     console = _Console(sys.stderr)
     handler = _LogHandler(console)
     loggers = [logging.getLogger(name) for name in ("attention", "kg")]
@@ -286,36 +284,44 @@ def _run(args, scenario, cfg, neck, duration: float, graph, kg_info) -> int:
         if lg.getEffectiveLevel() > logging.WARNING:
             lg.setLevel(logging.WARNING)
     stop = threading.Event()
-    caught: list[str] = []
+    caught: list[int] = []
 
-    def on_signal(signum, frame):
-        caught.append(signal.Signals(signum).name)
+    def on_signal(signum: int) -> None:
+        caught.append(signum)
         stop.set()
 
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        # The scenario's own content defines the bound, on a shared graph too.
-        system = AttentionSystem(graph, neck, cfg, args.policy, neck.clock, scenario=scenario,
-                                 reporters=summary_reporters())
+    with calling(on_signal):
         try:
-            system.start(duration)
-        except Exception as exc:
-            console.end()
-            _err(f"the run could not start: {exc}")
-            return EXIT_FAIL
-        while not stop.is_set() and not system.wait(REFRESH_S):
-            st = system.status()
-            console.status("neck run: " + status_text(st, duration), st.time_s)
+            return _attend(args, scenario, cfg, neck, duration, graph, kg_info, console,
+                           stop, caught)
+        finally:
+            for lg in loggers:
+                lg.removeHandler(handler)
+
+
+def _attend(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
+            caught: list[int]) -> int:
+    from attention.system import AttentionSystem
+    from neck_cli.attention_cmds import summary_reporters
+
+    # The scenario's own content defines the bound, on a shared graph too.
+    system = AttentionSystem(graph, neck, cfg, args.policy, neck.clock, scenario=scenario,
+                             reporters=summary_reporters())
+    try:
+        system.start(duration)
+    except Exception as exc:
         console.end()
-        if caught:
-            console.message(f"neck run: {caught[0]}: stopping, bringing the head to rest")
-        summary = system.stop(reason=caught[0] if caught else "stop")
-        assert summary is not None  # the run started above
-    finally:
-        for sig, h in previous.items():
-            signal.signal(sig, h)
-        for lg in loggers:
-            lg.removeHandler(handler)
+        _err(f"the run could not start: {exc}")
+        return EXIT_FAIL
+    while not stop.is_set() and not system.wait(REFRESH_S):
+        st = system.status()
+        console.status("neck run: " + status_text(st, duration), st.time_s)
+    console.end()
+    reason = signal_name(caught[0]) if caught else "stop"
+    if caught:
+        console.message(f"neck run: {reason}: stopping, bringing the head to rest")
+    summary = system.stop(reason=reason)
+    assert summary is not None  # the run started above
     if kg_info is not None:
         summary = {**summary, "kg": {**kg_info, "peers": graph.peers()}}
     if args.json:
@@ -323,4 +329,9 @@ def _run(args, scenario, cfg, neck, duration: float, graph, kg_info) -> int:
     else:
         print(format_run(summary, args.port), flush=True)
     # The error itself went to stderr as it happened (the log) and is in the summary.
-    return EXIT_FAIL if system.error is not None else EXIT_OK
+    if system.error is not None:
+        return EXIT_FAIL
+    if caught:
+        _err(f"interrupted by {reason}: the head was brought to rest")
+        return 128 + caught[0]
+    return EXIT_OK

@@ -3,7 +3,7 @@
 `neck run` runs in a subprocess on a real-clock `fake://demo` head and holds one replica;
 the test process is the planner, with another replica connected to the endpoint the run
 printed, and only writes `want_see` edges. The head follows (the run's --json summary
-names the points it attended), SIGINT ends the run with exit 0. Also: a graph somebody
+names the points it attended), SIGINT ends the run with exit 130. Also: a graph somebody
 already holds is not re-seeded from the scenario, and bad `--kg-*` usage exits 2.
 """
 
@@ -150,7 +150,7 @@ def test_a_planner_in_another_process_moves_the_head_through_neck_run(zenoh_runt
     time.sleep(0.3)
     run.proc.send_signal(signal.SIGINT)
     code, s, err = run.finish()
-    assert code == 0, err
+    assert code == 128 + signal.SIGINT, err
     assert s["stopped"] == "SIGINT" and s["error"] is None
     assert s["attended"] >= 2                        # looked left, then right
     assert set(s["per_point_max_s"]) == {"object.left.0", "object.right.0"}
@@ -225,4 +225,17 @@ def test_without_zenoh_kg_name_exits_2_saying_what_to_install(scenario):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=ROOT, env=ENV, timeout=60)
     assert out.returncode == 2, out.stderr
-    assert "neck[zenoh]" in out.stderr and "--kg-name" in out.stderr
+    assert "-e '.[zenoh]'" in out.stderr and "--kg-name" in out.stderr
+    assert "neck[zenoh]" not in out.stderr
+
+
+def test_a_session_zenoh_cannot_open_is_one_line_naming_the_endpoint(scenario):
+    pytest.importorskip("zenoh")
+    # 192.0.2.1 (TEST-NET-1) is no address of this machine: Zenoh cannot bind to it.
+    out = subprocess.run([sys.executable, "-m", "neck_cli.main", "run", scenario, "--port",
+                          "fake://demo", "--kg-name", "x", "--kg-listen", "tcp/192.0.2.1:7447",
+                          "--kg-allow-remote"], capture_output=True, text=True, cwd=ROOT,
+                         env=ENV, timeout=60)
+    assert out.returncode == 1, out.stderr
+    (line,) = out.stderr.strip().splitlines()
+    assert "tcp/192.0.2.1:7447" in line and ".rs:" not in line and "Traceback" not in line
