@@ -5,7 +5,8 @@ with the points' robot-frame positions, attend events, unreachable points) and
 :meth:`Metrics.report` gives the numbers so far without changing them. *Seen* means inside
 the fovea of the measured camera pose, *observed* seen with both joints settled. A
 sample's state holds until the next (zero-order hold), so every time is exact to one
-sample period. docs/design.md ("Crediting") defines each number.
+sample period. The tracking error of the dwells on moving targets is
+:class:`attention.tracking.TrackingError`'s. docs/design.md ("Crediting") defines each number.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from .kinematics import HeadModel
+from .tracking import TrackingError
 
 __all__ = ["Metrics", "Report", "summarize"]
 
@@ -66,6 +68,7 @@ class Report:
     samples: int
     timeline: list[tuple[float, bool, float, float, float]] = field(default_factory=list)
     unreachable_reasons: dict[str, str] = field(default_factory=dict)   # id -> first reason
+    tracking_error_rad: dict[str, float] | None = None   # mean, max; None: nothing moved
 
     def to_dict(self) -> dict[str, Any]:
         d = {k: v for k, v in self.__dict__.items() if k != "timeline"}
@@ -102,6 +105,7 @@ class Metrics:
         self._unreachable: dict[str, str] = {}  # id -> first reason, ever
         self._out: set[str] = set()             # unreachable now: holds no epoch open
         self._watchdog = 0
+        self._tracking = TrackingError(head)
         # sampling state
         self._t0: float | None = None
         self._t_last: float | None = None
@@ -189,6 +193,13 @@ class Metrics:
     def watchdog(self, t: float) -> None:
         self._watchdog += 1
 
+    def dwell(self, targets: Sequence[str], t: float) -> None:
+        """A dwell on ``targets`` starts (for the tracking error of moving ones)."""
+        self._tracking.dwell(targets, t)
+
+    def dwell_end(self, t: float) -> None:
+        self._tracking.dwell_end(t)
+
     def _maybe_end_epoch(self, t: float) -> None:
         # An epoch needs a point to attend: one of only unreachable points never ends.
         if (self._epoch_start is not None and not self._pending
@@ -217,6 +228,7 @@ class Metrics:
         self._last_pose = (pan, tilt)
         self._t_last = t
         self._samples += 1
+        self._tracking.sample(t, pan, tilt, ids, xyz)
 
         n = len(ids)
         if n:
@@ -299,6 +311,7 @@ class Metrics:
             samples=self._samples,
             timeline=list(self.timeline),
             unreachable_reasons=dict(sorted(unreachable.items())),
+            tracking_error_rad=self._tracking.report(t_end),
         )
 
     @property

@@ -48,6 +48,12 @@ class MetricsRecorder(ServerListener):
     def on_watchdog(self, goal: tuple[float, float], state: Any, t: float) -> None:
         self.metrics.watchdog(t)
 
+    def on_dwell(self, targets: Sequence[str], t: float) -> None:
+        self.metrics.dwell(targets, t)
+
+    def on_dwell_end(self, t: float, credited: bool) -> None:
+        self.metrics.dwell_end(t)
+
 
 @dataclass
 class RunResult:
@@ -87,6 +93,8 @@ class RunResult:
             "fovea_fraction": r.fovea_fraction,
             "observed_fraction": r.observed_fraction,
             "rotation_rad": r.rotation_rad,
+            "tracking_error_rad": (None if r.tracking_error_rad is None
+                                   else dict(r.tracking_error_rad)),
             "unreachable": r.unreachable,
             "unreachable_reasons": r.unreachable_reasons,
             "ignored": [dict(e) for e in self.ignored],

@@ -88,6 +88,10 @@ def format_summary(s: dict) -> str:
         f"  time with a point in fovea  {100 * s['fovea_fraction']:.1f} %",
         f"  neck rotation               {s['rotation_rad']:.1f} rad",
     ]
+    track = s.get("tracking_error_rad")
+    if track is not None:
+        lines.append(f"  tracking error (moving)     mean {track['mean']:.3f}  "
+                     f"max {track['max']:.3f} rad")
     if s.get("lower_bound_s") is not None:
         ratio = s.get("bound_ratio")  # null for a bound of 0 s (one point, say)
         lines.append(f"  lower bound of max (dwell)  {s['lower_bound_s']:.2f} s  "

@@ -87,13 +87,15 @@ class HeadState:
 @dataclass
 class Context:
     """What a policy may use besides the points: the head model, the move-time metric,
-    the server's dwell, the current time and a seeded random generator."""
+    the server's dwell, the current time, a seeded random generator, and whether the
+    server follows moving targets (``pursuit``: then aim at where they are, not ahead)."""
 
     head: HeadModel
     move_time: MoveTimeModel
     dwell: float
     now: float = 0.0
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+    pursuit: bool = False
 
 
 @dataclass(frozen=True)

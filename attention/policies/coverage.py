@@ -161,6 +161,15 @@ class CoveragePolicy(Policy):
         rates[np.abs(rates).max(axis=1) > cap] = 0.0
         return rates if np.any(rates) else None
 
+    @staticmethod
+    def _moving(view: PointView, ids: Sequence[str]) -> bool:
+        """Whether any of ``ids`` moves in ``view`` (its fixation is then not slid: the
+        server follows the points from the pose that holds them)."""
+        if view.pan_rate is None or view.tilt_rate is None:
+            return False
+        rows = [view.index(pid) for pid in ids if pid in view.ids]
+        return bool(np.any(view.pan_rate[rows]) or np.any(view.tilt_rate[rows]))
+
     # -- the Policy interface -------------------------------------------------------
 
     def _stamp(self, view: PointView, now: float) -> list[str]:
@@ -214,7 +223,8 @@ class CoveragePolicy(Policy):
         assert view.centre_pan is not None and view.centre_tilt is not None
         # The regions are centred on the centring poses, also those past a limit.
         targets = np.column_stack([view.centre_pan, view.centre_tilt])
-        velocities = self._velocities(view, ctx)
+        # A server that follows moving targets needs the fixation where they are now.
+        velocities = None if ctx.pursuit else self._velocities(view, ctx)
         covers = camera_covers(ctx.head, view.xyz, self._margin(ctx))
         plan = planner.update(view.ids, targets, velocities=velocities, covers=covers)
         if plan.unreachable:
@@ -227,7 +237,7 @@ class CoveragePolicy(Policy):
             return Decision(note="no fixation holds any point")
         fx = target.fixation
         pose = target.pose
-        if self.slack > 0 and velocities is None:
+        if self.slack > 0 and velocities is None and not self._moving(view, fx.point_ids):
             pose = self._slide(planner, target, view, targets, covers, state, ctx)
         return Decision(pose[0], pose[1],
                         targets=target.credit or fx.point_ids, credit_fovea="dwell",

@@ -7,7 +7,8 @@ shows - in place (both joints within the tolerance of the dwell's pose), away, o
 missing. A dwell is credited when the readings showed the head in place for the policy's
 ``dwell_seen`` share of it and the latest one does too: a lost reply is a missing sample,
 not a failed dwell, since the goal has not changed and nothing says the head moved. Only
-when too little was seen does it go on, by the time still missing. docs/design.md
+when too little was seen does it go on, by the time still missing. On followed targets
+(:mod:`.pursuit`) the pose in place is theirs at each reading. docs/design.md
 ("Attention", "Faults") says why half is enough.
 """
 
@@ -18,6 +19,7 @@ from typing import Any
 
 from ..faults import FaultMonitor
 from .head import HeadReading
+from .pursuit import Pursuit
 from .ticker import Ticker
 
 __all__ = ["DwellWatch", "Dweller"]
@@ -29,10 +31,12 @@ logger = logging.getLogger("attention.server")
 class DwellWatch:
     """One dwell of ``length`` s from ``start`` at ``pose`` (pan, tilt), in place within
     ``tolerance`` rad; ``in_place`` says whether the reading it starts from showed the
-    head there (a fresh one)."""
+    head there (a fresh one); with ``follow`` the pose is the followed targets' at each
+    reading."""
 
     def __init__(self, start: float, length: float, pose: tuple[float, float],
-                 tolerance: float, seen: float, *, in_place: bool = True):
+                 tolerance: float, seen: float, *, in_place: bool = True,
+                 follow: Pursuit | None = None):
         self.start = float(start)
         self.length = float(length)
         self.pose = pose
@@ -42,6 +46,7 @@ class DwellWatch:
         self.away = 0.0          # s they showed it elsewhere
         self.missing = 0.0       # s of lost replies
         self.closed = bool(in_place)   # the latest reading showed the head in place
+        self.follow = follow
         self._t = self.start
 
     def note(self, t: float, s: HeadReading | None) -> None:
@@ -61,6 +66,8 @@ class DwellWatch:
 
     def in_place(self, s: HeadReading) -> bool:
         pan, tilt = self.pose
+        if self.follow is not None and self.follow.active:
+            pan, tilt = self.follow.reference(s.timestamp)[0]
         tol = self.tolerance
         return abs(s.pan.position - pan) <= tol and abs(s.tilt.position - tilt) <= tol
 
@@ -91,15 +98,17 @@ class Dweller:
         if self.watch is not None:
             self.watch.note(t, s)
 
-    def dwell(self, length: float, pose: tuple[float, float], *, in_place: bool) -> bool:
+    def dwell(self, length: float, pose: tuple[float, float], *, in_place: bool,
+              follow: Pursuit | None = None) -> bool:
         """Dwell ``length`` s at ``pose``: True when the readings showed the head in place
         for the policy's share of it and at its end; else it goes on by the time still
         missing, up to one more ``length`` (or tick), and False if even then too little
-        was seen. ``in_place``: the reading it starts from is fresh and shows the pose."""
+        was seen. ``in_place``: the reading it starts from is fresh and shows the pose;
+        ``follow``: the pursuit whose targets' pose is the one in place."""
         now = self.clock.now()
         tick = self.ticker.tick
         watch = DwellWatch(now, length, pose, self.tolerance, self.faults.policy.dwell_seen,
-                           in_place=in_place)
+                           in_place=in_place, follow=follow)
         wait = self.ticker.wait_until
         self.watch = watch
         try:

@@ -1,7 +1,7 @@
 """The hooks through which metrics, logs and tests follow the attention server.
 
 :class:`ServerListener` names every event (points added and removed, samples, fixations,
-attend events, points going out of reach and back, watchdog reports, faults); :func:`emit` is the one way
+dwells, attend events, points going out of reach and back, watchdog reports, faults); :func:`emit` is the one way
 the server calls them, on the server's thread. The server's ``listeners`` list is the
 registry: a listener appended mid-run hears the next event.
 """
@@ -29,6 +29,10 @@ class ServerListener:
     def on_reachable(self, pid: str, t: float) -> None:
         """A point reported unreachable is in reach again (it joins the current round)."""
     def on_fixation(self, decision: Decision, t: float) -> None: ...
+    def on_dwell(self, targets: Sequence[str], t: float) -> None:
+        """The head arrived for ``targets`` (a moving one is followed) and dwells."""
+    def on_dwell_end(self, t: float, credited: bool) -> None:
+        """The dwell ended; ``credited``: the readings showed the head in place."""
     def on_watchdog(self, goal: tuple[float, float], state: Any, t: float) -> None: ...
     def on_fault(self, kind: str, info: dict, t: float) -> None:
         """``kind``: "comm" (a failed transaction), "restored", "alert", "recovered",

@@ -41,6 +41,7 @@ from .intake import PointIntake
 from .listeners import ServerListener, emit
 from .mover import Mover
 from .positions import PointPositions
+from .pursuit import Pursuit
 from .reach import Reach
 from .reader import HeadReader
 from .store import PointStore
@@ -57,7 +58,8 @@ class AttentionServer:
     joints are within ``arrive_tolerance`` rad and slower than ``settle_velocity`` rad/s,
     and is given up after ``watchdog_s`` (or ``watchdog_factor`` of its predicted time);
     with no points the head goes to ``rest`` (``"config"``: the head file's) and waits
-    ``idle_s``. ``faults`` is the fault policy, ``listeners`` the first hooks.
+    ``idle_s``. ``faults`` is the fault policy, ``listeners`` the first hooks; with
+    ``pursuit`` the head follows moving targets (:mod:`.pursuit`).
     """
 
     def __init__(self, graph: Any, neck: Head, *, config: Any = None,
@@ -66,7 +68,7 @@ class AttentionServer:
                  settle_velocity: float = 0.05, watchdog_s: float = 0.5,
                  watchdog_factor: float = 0.5, idle_s: float = 0.1, rest: Any = "config",
                  seed: int = 0, listeners: Sequence[ServerListener] = (),
-                 faults: FaultPolicy | None = None):
+                 faults: FaultPolicy | None = None, pursuit: bool = True):
         config = config if config is not None else neck.config
         if not (dwell >= 0 and tick > 0 and idle_s > 0):
             raise ValueError("dwell must be >= 0, tick and idle_s > 0")
@@ -109,6 +111,8 @@ class AttentionServer:
         # Last: it subscribes to the graph's transform events (closed by close()).
         self._positions = PointPositions(graph, robot, self.store)
         self._views = ViewBuilder(self.store, self._positions, self.head, self._reach)
+        self._pursuit = Pursuit(neck, self.head, self.move_time, self._positions, self.store,
+                                tick=self.tick, enabled=pursuit)
 
     # -- the PointSink face (clients call these, from any thread) -------------------------
 
@@ -169,9 +173,11 @@ class AttentionServer:
     # -- every tick --------------------------------------------------------------------------
 
     def _on_tick(self, now: float) -> None:
-        """After the hooks: queued point changes, a reading (``None``: its reply was lost),
-        what the dwell saw, a sample for the listeners, the fovea seen during a fixation."""
+        """After the hooks: queued point changes, the goal of a pursuit, a reading
+        (``None``: its reply was lost), what the dwell saw, a sample for the listeners, the
+        fovea seen during a fixation."""
         self._intake.drain()
+        self._pursuit.step(now)
         state = self._reader.sample()
         self._dweller.note(self.clock.now(), state)
         if state is None:
@@ -240,7 +246,8 @@ class AttentionServer:
         if built is None:
             return None, None, None
         view, state = built
-        ctx = Context(self.head, self.move_time, self.dwell, state.time, self.rng)
+        ctx = Context(self.head, self.move_time, self.dwell, state.time, self.rng,
+                      pursuit=self._pursuit.enabled)
         return self.policy.select(view, state, ctx), view, state
 
     def cycle(self) -> Decision | None:
@@ -255,8 +262,12 @@ class AttentionServer:
             self._reader.sample()  # else the last tick's sample is from this very moment
         decision = self._resume()
         resumed = decision is not None
+        view = None
         if decision is None:
-            decision, _, _ = self.decide()
+            decision, view, _ = self.decide()
+        elif decision.moves:
+            built = self.view()
+            view = built[0] if built is not None else None
         if decision is None:
             self._idle()
             return None
@@ -270,18 +281,27 @@ class AttentionServer:
             if mode == "sweep":
                 self._collect = set()
                 self._collect_fovea()
+            now = self.clock.now()
             if decision.pan is not None and decision.tilt is not None:   # it moves
+                self._pursuit.follow(decision.targets, (decision.pan, decision.tilt), view, now)
                 arrived = self._mover.move(decision.pan, decision.tilt, decision.velocity,
-                                           tuple(decision.targets))
+                                           tuple(decision.targets), follow=self._following())
+            else:   # a hold on the points in the fovea: keep them there if they move
+                self._pursuit.follow(decision.credit_now, None, view, now)
             if arrived:
                 if mode == "dwell":
                     self._collect = set()
                     self._collect_fovea()
                 dwell = self.dwell if decision.dwell is None else decision.dwell
-                if self._dwell(dwell, decision):
+                self._emit("on_dwell", decision.targets or decision.credit_now,
+                           self.clock.now())
+                credited = self._dwell(dwell, decision)
+                self._emit("on_dwell_end", self.clock.now(), credited)
+                if credited:
                     self._credit_dwell(decision, mode)
         finally:
             self._collect = None
+            self._pursuit.stop()
         self._pending = None
         if self.clock.now() <= start:
             self._ticker.wait_until(start + self.tick)  # never spin without time passing
@@ -309,7 +329,17 @@ class AttentionServer:
             pose = (decision.pan, decision.tilt)
         else:
             pose = (s.pan.position, s.tilt.position)
-        return self._dweller.dwell(length, pose, in_place=self._reader.fresh)
+        pursuit = self._following()
+        if pursuit is None:
+            return self._dweller.dwell(length, pose, in_place=self._reader.fresh)
+        in_place = self._reader.fresh
+        if pursuit.active:
+            in_place = self._mover.on_target(pursuit)
+        return self._dweller.dwell(length, pose, in_place=in_place, follow=pursuit)
+
+    def _following(self) -> Pursuit | None:
+        """The pursuit, when it watches the decision's targets (and may follow them)."""
+        return self._pursuit if self._pursuit.watching else None
 
     def _credit_dwell(self, decision: Decision, mode: str | None) -> None:
         if decision.targets:

@@ -7,8 +7,11 @@ waiting until a watchdog deadline (``watchdog_s``, or ``watchdog_factor`` of the
 predicted time if longer) and reports a head that never arrives (to the listeners, and
 to the :class:`attention.server.blocker.Blocker`, which blocks a target behind a stop the
 head keeps stalling against). A reply lost during the move is a missing sample: the move
-goes on and the next reading decides; only a reading of this tick counts as arrived. It
-remembers the latest move's goal and targets for the fault rider, which blocks them after
+goes on and the next reading decides; only a reading of this tick counts as arrived. A
+move to targets the :class:`attention.server.pursuit.Pursuit` follows starts towards where
+they will be when the head gets there, the pursuit re-aims it every tick, and it has
+arrived when the head is within ``arrive_tolerance`` of the targets' pose at the reading
+and each joint's velocity within ``settle_velocity`` of theirs. It remembers the latest move's goal and targets for the fault rider, which blocks them after
 an overload.
 """
 
@@ -22,6 +25,7 @@ from neck_driver.errors import LimitError
 
 from .blocker import Blocker
 from .head import Head
+from .pursuit import Pursuit
 from .reader import HeadReader
 from .ticker import Ticker
 
@@ -61,6 +65,20 @@ class Mover:
                 and abs(s.tilt.position - tilt) <= tol
                 and abs(s.pan.velocity) < vmax and abs(s.tilt.velocity) < vmax)
 
+    def on_target(self, follow: Pursuit) -> bool:
+        """The latest reading is from this tick and shows the head on the followed targets:
+        within ``arrive_tolerance`` of their pose at the reading, at their rate (within
+        ``settle_velocity`` and the swing a tick of full acceleration gives): a static
+        target's arrival, moving along."""
+        s = self.reader.latest
+        if s is None or not self.reader.fresh or not follow.active:
+            return False
+        pose, rate = follow.reference(s.timestamp)
+        tol, vmax = self.arrive_tolerance, self.settle_velocity + follow.ripple_velocity
+        return (abs(s.pan.position - pose[0]) <= tol and abs(s.tilt.position - pose[1]) <= tol
+                and abs(s.pan.velocity - rate[0]) < vmax
+                and abs(s.tilt.velocity - rate[1]) < vmax)
+
     def near(self, pan: float, tilt: float) -> bool:
         """The latest reading's pose is within ``arrive_tolerance`` of (pan, tilt)."""
         s = self.reader.latest
@@ -69,20 +87,38 @@ class Mover:
             and abs(s.tilt.position - tilt) <= tol
 
     def move(self, pan: float, tilt: float, velocity: float | None = None,
-             targets: tuple[str, ...] = ()) -> bool:
-        """Command a move (for ``targets``) and wait for it; False (and a watchdog report)
-        if it never arrives, or if the head refused the goal."""
+             targets: tuple[str, ...] = (), follow: Pursuit | None = None) -> bool:
+        """Command a move (for ``targets``; ``follow``: the pursuit that follows them) and
+        wait for it; False (and a watchdog report) if it never arrives, or if the head
+        refused the goal."""
         t0 = self.clock.now()
+        chasing = follow is not None and follow.active
+        if chasing:
+            assert follow is not None
+            pan, tilt = self._intercept(follow, t0)
         self._last = (targets, pan, tilt)
         try:
             arrival = float(self.head.move_to(pan, tilt, velocity=velocity))
         except LimitError as exc:
             logger.warning("move to (%.3f, %.3f) refused: %s", pan, tilt, exc)
             return False
-        self.ticker.wait_until(arrival)
         deadline = arrival + max(self.watchdog_s, self.watchdog_factor * (arrival - t0))
-        if self.arrived(pan, tilt) or self.ticker.wait_until(
-                deadline, lambda: self.arrived(pan, tilt)):
+
+        def there() -> bool:
+            if follow is not None and follow.active:
+                return self.on_target(follow)
+            return self.arrived(pan, tilt)
+
+        if not chasing:
+            started = (lambda: follow.active) if follow is not None else None
+            if self.ticker.wait_until(arrival, started) and follow is not None:
+                # The watched targets were seen moving: chase them from here, honestly
+                # timed from here (the pursuit re-aims every tick).
+                now = self.clock.now()
+                eta = self._intercept_time(follow, now)
+                deadline = max(deadline, now + eta + max(self.watchdog_s,
+                                                          self.watchdog_factor * eta))
+        if there() or self.ticker.wait_until(deadline, there):
             self.blocker.arrived(pan, tilt)
             return True
         self.watchdog_events += 1
@@ -92,6 +128,20 @@ class Mover:
         self._emit("on_watchdog", (pan, tilt), self.reader.latest, now)
         self.blocker.failed_arrival(targets, pan, tilt, self.reader.latest, now)
         return False
+
+    def _intercept(self, follow: Pursuit, t: float) -> tuple[float, float]:
+        s = self.reader.latest
+        if s is None:
+            return follow.intercept(t, follow.reference(t)[0])
+        return follow.intercept(t, (s.pan.position, s.tilt.position))
+
+    def _intercept_time(self, follow: Pursuit, t: float) -> float:
+        """Seconds the head needs from its latest reading to where it meets the targets."""
+        s = self.reader.latest
+        goal = self._intercept(follow, t)
+        if s is None:
+            return 0.0
+        return follow.move_seconds((s.pan.position, s.tilt.position), goal)
 
     def take_last_move(self) -> tuple[tuple[str, ...], float, float] | None:
         """The latest move's (targets, pan, tilt), once (``None`` after that)."""

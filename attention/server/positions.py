@@ -39,6 +39,11 @@ class PointPositions:
     def _on_graph_transform(self, event: Any) -> None:
         self._graph_version += 1
 
+    @property
+    def version(self) -> int:
+        """Counts the graph's transform changes: equal between two calls, nothing moved."""
+        return self._graph_version
+
     def resolve(self) -> tuple[np.ndarray, np.ndarray]:
         """Robot-frame xyz of every point (NaN rows where the frame does not resolve),
         and a mask of the rows whose frame resolved. Always recomputes: one graph lookup

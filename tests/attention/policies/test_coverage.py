@@ -168,7 +168,8 @@ def test_unreachable_points_are_reported_and_never_credited():
     assert {f"table.t1.{k}" for k in range(10)} <= {pid for _, ids, _ in log.credits for pid in ids}
 
 
-def test_moving_person_is_aimed_ahead_and_followed():
+@pytest.mark.parametrize("pursuit", [False, True])
+def test_moving_person_is_aimed_ahead_or_followed(pursuit):
     data = scene_data("exp2_one_table")
     data["nodes"].append({"id": "ann", "type": "person"})
     data["edges"] += [{"source": "robot", "target": "ann", "xyz": [2.5, -1.0, 0.0]},
@@ -185,13 +186,21 @@ def test_moving_person_is_aimed_ahead_and_followed():
             if any(p.startswith("person.") for p in fx.point_ids):
                 aims.append((decision.pan, fx.pose[0]))
 
-    with Simulation(sc, pol) as sim:
+    with Simulation(sc, pol, pursuit=pursuit) as sim:
         sim.server.listeners.append(Aims())
         report = sim.run(40.0)
-    # The person walks to the robot's left (pan grows): the head aims ahead of the pose
-    # that centres the person now, once the motion is known.
     ahead = [a - p for a, p in aims[2:]]
-    assert ahead and min(ahead) > 0
+    assert ahead
+    if pursuit:
+        # The server follows the person: the fixation is where the person is now, and the
+        # camera holds the person during the dwells.
+        assert max(abs(a) for a in ahead) < 1e-9
+        assert report.tracking_error_rad is not None
+        assert report.tracking_error_rad["mean"] < 0.01
+    else:
+        # The person walks to the robot's left (pan grows): the head aims ahead of the
+        # pose that centres the person now, once the motion is known.
+        assert min(ahead) > 0
     assert report.per_point_max_s["person.ann.0"] < 12.0
     s = simulate(sc, "coverage", duration=5.0,
                  reporters=[__import__("attention.trials.bounds").trials.bounds.lower_bound_reporter]).summary()
