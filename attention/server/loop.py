@@ -44,6 +44,7 @@ from .positions import PointPositions
 from .pursuit import Pursuit
 from .reach import Reach
 from .reader import HeadReader
+from .seen import FoveaSeen
 from .store import PointStore
 from .ticker import Deadline, Ticker
 from .view import ViewBuilder
@@ -89,7 +90,6 @@ class AttentionServer:
         self.cycles = 0
         self.faults = FaultMonitor(faults)
         self.store = PointStore()
-        self._collect: set[str] | None = None     # points seen during a fixation
         self._pending: Decision | None = None      # the decision a fault interrupted
         self._ticker = Ticker(self.clock, self.tick, self._on_tick)
         self._reach = Reach(self.store, self._emit)
@@ -111,6 +111,7 @@ class AttentionServer:
         # Last: it subscribes to the graph's transform events (closed by close()).
         self._positions = PointPositions(graph, robot, self.store)
         self._views = ViewBuilder(self.store, self._positions, self.head, self._reach)
+        self._seen = FoveaSeen(self.store, self._positions, self._reader, self.head)
         self._pursuit = Pursuit(neck, self.head, self.move_time, self._positions, self.store,
                                 tick=self.tick, enabled=pursuit)
 
@@ -183,19 +184,11 @@ class AttentionServer:
         if state is None:
             return
         self._emit_sample(now, state)
-        if self._collect is not None:
-            self._collect_fovea()
+        self._seen.note()
 
     def _emit_sample(self, now: float, state: HeadReading) -> None:
         if self.listeners:
             self._emit("on_sample", now, state, self.store.ids, self.positions())
-
-    def _collect_fovea(self) -> None:
-        ids = self.store.ids
-        s = self._reader.latest
-        if ids and s is not None and self._collect is not None:
-            seen = self.head.in_fovea(s.pan.position, s.tilt.position, self.positions())
-            self._collect.update(ids[i] for i in np.flatnonzero(seen))
 
     def _credit(self, ids: Sequence[str], how: str) -> list[str]:
         """Increment the epochs of the points that still exist and are not unreachable."""
@@ -262,14 +255,12 @@ class AttentionServer:
             self._reader.sample()  # else the last tick's sample is from this very moment
         decision = self._resume()
         resumed = decision is not None
-        view = None
         if decision is None:
             decision, view, _ = self.decide()
-        elif decision.moves:
-            built = self.view()
-            view = built[0] if built is not None else None
+        else:
+            view = (self.view() or (None, None))[0]
         if decision is None:
-            self._idle()
+            self._mover.idle(self.rest, self.idle_s)
             return None
         self._pending = decision
         self._emit("on_fixation", decision, start)
@@ -279,8 +270,7 @@ class AttentionServer:
         arrived = True
         try:
             if mode == "sweep":
-                self._collect = set()
-                self._collect_fovea()
+                self._seen.begin()
             now = self.clock.now()
             if decision.pan is not None and decision.tilt is not None:   # it moves
                 self._pursuit.follow(decision.targets, (decision.pan, decision.tilt), view, now)
@@ -290,17 +280,17 @@ class AttentionServer:
                 self._pursuit.follow(decision.credit_now, None, view, now)
             if arrived:
                 if mode == "dwell":
-                    self._collect = set()
-                    self._collect_fovea()
+                    self._seen.begin()
                 dwell = self.dwell if decision.dwell is None else decision.dwell
                 self._emit("on_dwell", decision.targets or decision.credit_now,
                            self.clock.now())
                 credited = self._dwell(dwell, decision)
                 self._emit("on_dwell_end", self.clock.now(), credited)
+                seen = self._seen.end()
                 if credited:
-                    self._credit_dwell(decision, mode)
+                    self._credit_dwell(decision, mode, seen)
         finally:
-            self._collect = None
+            self._seen.end()
             self._pursuit.stop()
         self._pending = None
         if self.clock.now() <= start:
@@ -322,41 +312,29 @@ class AttentionServer:
         return d
 
     def _dwell(self, length: float, decision: Decision) -> bool:
-        """Dwell at the decision's pose (the present one if it holds still)."""
+        """Dwell at the decision's pose (the present one if it holds still), or on the
+        targets the pursuit follows."""
         s = self._reader.latest
         assert s is not None
-        if decision.pan is not None and decision.tilt is not None:
-            pose = (decision.pan, decision.tilt)
-        else:
-            pose = (s.pan.position, s.tilt.position)
-        pursuit = self._following()
-        if pursuit is None:
-            return self._dweller.dwell(length, pose, in_place=self._reader.fresh)
-        in_place = self._reader.fresh
-        if pursuit.active:
-            in_place = self._mover.on_target(pursuit)
-        return self._dweller.dwell(length, pose, in_place=in_place, follow=pursuit)
+        pose = ((decision.pan, decision.tilt) if decision.pan is not None
+                and decision.tilt is not None else (s.pan.position, s.tilt.position))
+        follow = self._following()
+        in_place = (self._mover.on_target(follow) if follow is not None and follow.active
+                    else self._reader.fresh)
+        return self._dweller.dwell(length, pose, in_place=in_place, follow=follow)
 
     def _following(self) -> Pursuit | None:
         """The pursuit, when it watches the decision's targets (and may follow them)."""
         return self._pursuit if self._pursuit.watching else None
 
-    def _credit_dwell(self, decision: Decision, mode: str | None) -> None:
+    def _credit_dwell(self, decision: Decision, mode: str | None, seen: set[str]) -> None:
         if decision.targets:
             self._credit(decision.targets, "target")
         if mode is not None:
             # In store order, so that credits are reproducible; once per fixation.
-            seen, targets = self._collect or set(), set(decision.targets)
+            targets = set(decision.targets)
             self._credit([pid for pid in self.store.ids
                           if pid in seen and pid not in targets], "fovea")
-
-    def _idle(self) -> None:
-        if self.rest is not None and self._reader.latest is not None:
-            pan, tilt = self.rest
-            if not self._mover.near(pan, tilt):
-                self._mover.move(pan, tilt)
-                return
-        self._ticker.wait_until(self.clock.now() + self.idle_s)
 
     def run_until(self, t_end: float, *,
                   on_error: Callable[[Exception], None] | None = None) -> None:

@@ -129,10 +129,20 @@ class Mover:
         self.blocker.failed_arrival(targets, pan, tilt, self.reader.latest, now)
         return False
 
+    def idle(self, rest: tuple[float, float] | None, idle_s: float) -> None:
+        """Nothing to look at: go to ``rest`` (``None``: stay), else wait ``idle_s``."""
+        if rest is not None and self.reader.latest is not None:
+            pan, tilt = rest
+            if not self.near(pan, tilt):
+                self.move(pan, tilt)
+                return
+        self.ticker.wait_until(self.clock.now() + idle_s)
+
     def _intercept(self, follow: Pursuit, t: float) -> tuple[float, float]:
         s = self.reader.latest
         if s is None:
-            return follow.intercept(t, follow.reference(t)[0])
+            here = follow.reference(t)[0]
+            return follow.intercept(t, (float(here[0]), float(here[1])))
         return follow.intercept(t, (s.pan.position, s.tilt.position))
 
     def _intercept_time(self, follow: Pursuit, t: float) -> float:
