@@ -16,7 +16,7 @@ import numpy as np
 
 from .scenario import EdgeSpec, EventSpec, Scenario
 
-__all__ = ["random_scene", "walking_person_scene", "bundled_head"]
+__all__ = ["random_scene", "walking_person_scene", "walking_scene", "bundled_head"]
 
 
 def bundled_head() -> Any:
@@ -92,11 +92,19 @@ def walking_person_scene(*, distance: float = 1.5, speed: float = 1.0, half_widt
                          duration: float = 30.0, head: Any = None) -> Scenario:
     """One person pacing across in front of the robot at ``speed`` m/s, ``distance`` m
     ahead (from y = -``half_width`` to +``half_width`` and back): the pursuit scene."""
+    return walking_scene((distance, -half_width), (distance, half_width), speed=speed,
+                         duration=duration, head=head, name="walking-person")
+
+
+def walking_scene(start: tuple[float, float], end: tuple[float, float], *, speed: float = 1.0,
+                  duration: float = 30.0, head: Any = None, name: str = "walking") -> Scenario:
+    """One person (``ann``) pacing from ``start`` to ``end`` (x, y on the floor, robot
+    frame) and back at ``speed`` m/s."""
     nodes = [("robot", "robot"), ("ann", "person")]
-    start = np.array([distance, -half_width, 0.0])
-    end = np.array([distance, half_width, 0.0])
-    edges = [EdgeSpec("robot", "ann", None, tuple(start.tolist())), _want("ann")]
+    a = np.array([start[0], start[1], 0.0])
+    b = np.array([end[0], end[1], 0.0])
+    edges = [EdgeSpec("robot", "ann", None, tuple(a.tolist())), _want("ann")]
     events: list[EventSpec] = []
-    _walk(events, "ann", start, end, speed, duration)
+    _walk(events, "ann", a, b, speed, duration)
     return Scenario(duration, "robot", nodes, edges, events,
-                    bundled_head() if head is None else head, name="walking-person")
+                    bundled_head() if head is None else head, name=name)

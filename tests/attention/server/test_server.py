@@ -234,12 +234,22 @@ def test_new_point_joins_the_current_round():
         unregister_bus(name)
 
 
-def test_a_walking_person_is_followed():
+@pytest.mark.parametrize("pursuit", [True, False])
+def test_a_walking_person_is_followed(pursuit):
     # Ann walks from the robot's right to its left at 0.25 m/s, 2.5 m ahead.
     ev = [{"at": 0.0, "action": "set_transform", "source": "robot", "target": "ann",
            "xyz": [2.5, -1.5, 0.0], "velocity": [0.0, 0.25, 0.0]}]
     sc = scene(persons=[("ann", (2.5, -1.5, 0.0))], events=ev, duration=12.0)
-    report, log, goals, _ = run(sc, "paper")
+    report, log, goals, _ = run(sc, "paper", pursuit=pursuit)
+    if pursuit:
+        # The head goes after her every tick: she stays in the fovea nearly all along,
+        # near the optical axis, and the head's goals walk left with her.
+        assert report.fovea_fraction > 0.95
+        assert report.tracking_error_rad is not None
+        assert report.tracking_error_rad["mean"] < 0.01
+        pans = [ticks_to_rad(g.goal) for g in goals if g.servo_id == 1]
+        assert len(pans) > 200 and pans[20] < -0.4 and pans[-1] > 0.2
+        return
     pans = [d.pan for _, d in log.fixations if d.moves]
     assert len(pans) >= 4
     assert all(b > a for a, b in zip(pans, pans[1:]))   # each fixation aims further left
