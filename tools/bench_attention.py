@@ -13,8 +13,18 @@ planning time.
    (nothing changed), and a re-plan after one point is added or removed (incremental repair
    plus the choice of the cycle a newcomer joins). Aim: re-planning 60 points under 5 ms.
    Timings are wall clock on a shared machine: medians and maxima of many trials.
+3. Random scenes (attention.trials.random_scenes: 1-3 tables at random poses, some
+   straddling the pan limits): the max unattended time of the points in reach for the
+   paper, round-robin and coverage policies, the scene's lower bound and the exhaustive
+   oracle's best schedule (attention.trials.oracle); the issue's aims: coverage within
+   1.05 x the oracle and never worse than round-robin or the paper policy, the bound at
+   least 0.85 x the oracle and below every dwelling policy's max.
+4. Pursuit: a person pacing across 1.5 m (and 1.2 m) ahead at 1 m/s, each dwelling policy
+   with and without pursuit: the tracking error (angle between the camera axis and the
+   person over the dwells). Aim: mean under 0.03 rad at 1.5 m.
 
-    python tools/bench_attention.py [--json] [--duration S] [--jobs N] [--trials N]
+    python tools/bench_attention.py [--json] [--sections scenes,planning,random,pursuit]
+        [--duration S] [--jobs N] [--trials N] [--seeds N] [--random-duration S]
 """
 
 from __future__ import annotations
@@ -35,9 +45,11 @@ from attention.movetime import MoveTimeModel  # noqa: E402
 from attention.policies import Context, HeadState, PointView  # noqa: E402
 from attention.policies.coverage import CoveragePolicy  # noqa: E402
 from attention.trials.experiments import POLICIES, SCENES, run_grid, table_rows  # noqa: E402
+from attention.trials.random_trials import DWELLING, pursuit_trial, random_trial  # noqa: E402
 from attention.trials.scenario_file import bundled_scenarios, load_scenario  # noqa: E402
 
 SIZES = (10, 30, 60, 200)
+SECTIONS = ("scenes", "planning", "random", "pursuit")
 
 
 def ms(seconds: float) -> float:
@@ -134,6 +146,91 @@ def planning(trials: int, seed: int = 0) -> list[dict]:
     return out
 
 
+def _ratio(a: float | None, b: float | None) -> float | None:
+    return None if a is None or b is None or b <= 0 else round(a / b, 3)
+
+
+def random_scenes(seeds: int, duration: float) -> dict:
+    rows = []
+    wall0 = time.perf_counter()
+    for seed in range(seeds):
+        r = random_trial(seed, duration=duration)
+        m = {p: r["policies"][p]["max_s"] for p in DWELLING}
+        rows.append({"seed": seed, "points": r["points"], "unreachable": len(r["unreachable"]),
+                     **{f"{p}_max_s": round(m[p], 3) for p in DWELLING},
+                     "lower_bound_s": None if r["lower_bound_s"] is None
+                     else round(r["lower_bound_s"], 3),
+                     "oracle_s": round(r["oracle_s"], 3),
+                     "coverage_over_oracle": _ratio(m["coverage"], r["oracle_s"]),
+                     "bound_over_oracle": _ratio(r["lower_bound_s"], r["oracle_s"]),
+                     "coverage_not_worse": m["coverage"] <= min(m["paper"], m["round-robin"]) + 1e-9,
+                     "bound_below_all": r["lower_bound_s"] is not None
+                     and all(r["lower_bound_s"] <= v + 1e-9 for v in m.values())})
+    cov = [r["coverage_over_oracle"] for r in rows]
+    bnd = [r["bound_over_oracle"] for r in rows if r["bound_over_oracle"] is not None]
+    aims = {"coverage_over_oracle_max": max(cov), "within_1_05_oracle": max(cov) <= 1.05,
+            "bound_over_oracle_min": min(bnd) if bnd else None,
+            "bound_0_85_oracle": bool(bnd) and min(bnd) >= 0.85,
+            "coverage_never_worse": all(r["coverage_not_worse"] for r in rows),
+            "bound_below_every_max": all(r["bound_below_all"] for r in rows)}
+    return {"duration_s": duration, "wall_s": round(time.perf_counter() - wall0, 1),
+            "rows": rows, "aims": aims}
+
+
+def pursuit(duration: float) -> dict:
+    rows = []
+    for distance in (1.5, 1.2):
+        for policy in DWELLING:
+            r = pursuit_trial(policy, distance=distance, duration=duration)
+            row = {"policy": policy, "distance_m": distance, "speed_m_s": 1.0}
+            for key in ("pursuit", "no_pursuit"):
+                t = r[key]["tracking_error_rad"]
+                row[key] = {"mean_rad": None if t is None else round(t["mean"], 4),
+                            "max_rad": None if t is None else round(t["max"], 4),
+                            "max_unattended_s": round(r[key]["max_s"], 3)}
+            rows.append(row)
+    at = [r["pursuit"]["mean_rad"] for r in rows if r["distance_m"] == 1.5]
+    return {"duration_s": duration, "rows": rows,
+            "aims": {"mean_at_1_5_m_max": max(at), "under_0_03_rad": max(at) < 0.03}}
+
+
+def print_random(rd: dict) -> None:
+    print(f"random scenes: {rd['duration_s']:g} s trials, 1-3 tables ({rd['wall_s']:.1f} s wall)")
+    print(f"  {'seed':>4} {'pts':>4} {'out':>4} {'paper':>7} {'r-robin':>7} {'cover':>7} "
+          f"{'bound':>7} {'oracle':>7} {'cov/orc':>7} {'bnd/orc':>7} {'cov<=':>5}")
+    for r in rd["rows"]:
+        lb = "-" if r["lower_bound_s"] is None else f"{r['lower_bound_s']:.2f}"
+        bo = "-" if r["bound_over_oracle"] is None else f"{r['bound_over_oracle']:.3f}"
+        print(f"  {r['seed']:4d} {r['points']:4d} {r['unreachable']:4d} "
+              f"{r['paper_max_s']:7.2f} {r['round-robin_max_s']:7.2f} "
+              f"{r['coverage_max_s']:7.2f} {lb:>7} {r['oracle_s']:7.2f} "
+              f"{r['coverage_over_oracle']:7.3f} {bo:>7} "
+              f"{'yes' if r['coverage_not_worse'] else 'NO':>5}")
+    a = rd["aims"]
+    print(f"  coverage / oracle max {a['coverage_over_oracle_max']:.3f} "
+          f"({'met' if a['within_1_05_oracle'] else 'MISSED'}: <= 1.05); bound / oracle min "
+          f"{a['bound_over_oracle_min']} ({'met' if a['bound_0_85_oracle'] else 'MISSED'}: "
+          f">= 0.85); coverage never worse than paper, round-robin: "
+          f"{'met' if a['coverage_never_worse'] else 'MISSED'}; bound below every max: "
+          f"{'met' if a['bound_below_every_max'] else 'MISSED'}")
+
+
+def print_pursuit(pu: dict) -> None:
+    print(f"pursuit: a person pacing across at 1 m/s, {pu['duration_s']:g} s trials; tracking "
+          f"error (rad, mean / max over the dwells), max unattended (s)")
+    print(f"  {'policy':<12} {'dist m':>6} {'pursuit':>17} {'max un':>7} "
+          f"{'no pursuit':>17} {'max un':>7}")
+    for r in pu["rows"]:
+        def te(d):
+            return "-" if d["mean_rad"] is None else f"{d['mean_rad']:.4f} / {d['max_rad']:.3f}"
+        print(f"  {r['policy']:<12} {r['distance_m']:6.1f} {te(r['pursuit']):>17} "
+              f"{r['pursuit']['max_unattended_s']:7.2f} {te(r['no_pursuit']):>17} "
+              f"{r['no_pursuit']['max_unattended_s']:7.2f}")
+    a = pu["aims"]
+    print(f"  mean at 1.5 m: at most {a['mean_at_1_5_m_max']:.4f} rad "
+          f"({'met' if a['under_0_03_rad'] else 'MISSED'}: < 0.03)")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
@@ -141,17 +238,49 @@ def main() -> int:
                     help="simulated seconds per trial (default: the scenarios' 120 s)")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes for the trials")
     ap.add_argument("--trials", type=int, default=30, help="planning trials per size")
+    ap.add_argument("--sections", default=",".join(SECTIONS),
+                    help=f"comma-separated, of {', '.join(SECTIONS)} (default: all)")
+    ap.add_argument("--seeds", type=int, default=6, help="random scenes (seeds 0..N-1)")
+    ap.add_argument("--random-duration", type=float, default=60.0,
+                    help="simulated seconds per random-scene and pursuit trial")
     args = ap.parse_args()
-    sc = scenes(args.duration, args.jobs)
-    pl = planning(args.trials)
-    p60 = next(p for p in pl if p["points"] == 60)
-    replan60 = max(p60["replan_add_ms"]["median"], p60["replan_remove_ms"]["median"])
-    result = {"scenes": sc, "planning": pl,
-              "aims": dict(sc["aims"], replan_60_points={"median_ms": replan60,
-                                                        "under_5_ms": replan60 < 5.0})}
+    sections = [x.strip() for x in args.sections.split(",") if x.strip()]
+    bad = [x for x in sections if x not in SECTIONS]
+    if bad or not sections:
+        ap.error(f"--sections: unknown {', '.join(bad) or '(none given)'}; "
+                 f"allowed: {', '.join(SECTIONS)}")
+    if args.seeds < 1 or not args.random_duration > 0:
+        ap.error("--seeds must be >= 1 and --random-duration > 0")
+    result: dict = {"aims": {}}
+    if "scenes" in sections:
+        result["scenes"] = sc = scenes(args.duration, args.jobs)
+        result["aims"].update(sc["aims"])
+    if "planning" in sections:
+        result["planning"] = pl = planning(args.trials)
+        p60 = next(p for p in pl if p["points"] == 60)
+        replan60 = max(p60["replan_add_ms"]["median"], p60["replan_remove_ms"]["median"])
+        result["aims"]["replan_60_points"] = {"median_ms": replan60, "under_5_ms": replan60 < 5.0}
+    if "random" in sections:
+        result["random"] = rd = random_scenes(args.seeds, args.random_duration)
+        result["aims"]["random"] = rd["aims"]
+    if "pursuit" in sections:
+        result["pursuit"] = pu = pursuit(args.random_duration)
+        result["aims"]["pursuit"] = pu["aims"]
     if args.json:
         print(json.dumps(result))
         return 0
+    if "scenes" in sections:
+        print_scenes(result["scenes"])
+    if "planning" in sections:
+        print_planning(result["planning"], result["aims"]["replan_60_points"]["median_ms"])
+    if "random" in sections:
+        print_random(result["random"])
+    if "pursuit" in sections:
+        print_pursuit(result["pursuit"])
+    return 0
+
+
+def print_scenes(sc: dict) -> None:
     print(f"scenes: {sc['duration_s']:g} s trials, whole stack on fake:// "
           f"({sc['wall_s']:.1f} s wall)")
     print(f"  {'scene':<18} {'policy':<12} {'max seen':>9} {'max obs':>8} {'epoch':>7} "
@@ -168,6 +297,9 @@ def main() -> int:
         print(f"  {scene:<18} {a['coverage_over_paper']:.3f} of the paper's "
               f"({'met' if a['third_of_paper'] else 'MISSED'}: <= 1/3), "
               f"{ratio} x the bound ({'met' if a['within_1_5_bound'] else 'MISSED'}: <= 1.5)")
+
+
+def print_planning(pl: list, replan60: float) -> None:
     print("coverage planning (CoveragePolicy.select, camera fovea test), ms median / max:")
     print(f"  {'points':>6} {'fix':>4} {'cycle s':>8} {'first plan':>14} {'steady':>14} "
           f"{'add one':>14} {'remove one':>14}")
@@ -179,7 +311,6 @@ def main() -> int:
               f"{mm(p['replan_add_ms']):>14} {mm(p['replan_remove_ms']):>14}")
     print(f"  re-plan 60 points: median {replan60:.2f} ms "
           f"({'met' if replan60 < 5.0 else 'MISSED'}: < 5 ms)")
-    return 0
 
 
 if __name__ == "__main__":
