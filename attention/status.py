@@ -83,6 +83,14 @@ class StatusRecorder(ServerListener):
         with self.lock:
             self.inner.on_watchdog(goal, state, t)
 
+    def on_dwell(self, targets: Sequence[str], t: float) -> None:
+        with self.lock:
+            self.inner.on_dwell(targets, t)
+
+    def on_dwell_end(self, t: float, credited: bool) -> None:
+        with self.lock:
+            self.inner.on_dwell_end(t, credited)
+
     def on_fixation(self, decision: Decision, t: float) -> None:
         self.target = tuple(decision.targets)
         if decision.pan is not None and decision.tilt is not None:

@@ -146,3 +146,75 @@ def test_tracking_error_is_the_time_weighted_angle_to_moving_targets_in_dwells()
     assert out is not None
     assert out["max"] == pytest.approx(0.4, abs=1e-9)
     assert out["mean"] == pytest.approx((0.4 * 0.1 + 0.1 * 1.0) / 1.1, abs=1e-9)
+
+
+def test_the_run_summary_of_the_system_has_the_tracking_error():
+    from attention import AttentionSystem
+    from kg import Graph
+    from neck_driver.clock import SimClock
+    from neck_driver.fake import EmulatedServo, FakeBus, register_bus, unregister_bus
+    from neck_driver.neck import Neck
+
+    graph = Graph()
+    graph.add_node("robot", "robot")
+    graph.add_node("alice", "person")
+    graph.set_transform("robot", "alice", xyz=(1.5, -0.6, 0.0))
+    graph.add_edge("robot", "alice", "want_see")
+
+    def walk(t):
+        graph.set_transform("robot", "alice", xyz=(1.5, -0.6 + 0.4 * t, 0.0))
+
+    clock = SimClock()
+    register_bus("pursuit-system", FakeBus([EmulatedServo(1), EmulatedServo(2)], clock=clock))
+    try:
+        with Neck.connect("fake://pursuit-system", clock=clock) as neck:
+            system = AttentionSystem(graph, neck, clock=clock, hooks=[walk])
+            system.run(3.0)
+        summary = system.summary()
+    finally:
+        unregister_bus("pursuit-system")
+    track = summary["tracking_error_rad"]
+    assert track is not None and 0.0 < track["mean"] < 0.03 and track["max"] >= track["mean"]
+
+
+def test_neck_simulate_json_reports_the_tracking_error(tmp_path, capsys):
+    import json
+
+    from neck_cli.main import main
+
+    scene = tmp_path / "walk.toml"
+    scene.write_text("""schema = 1
+duration = 6.0
+robot = "robot"
+
+[[nodes]]
+id = "robot"
+type = "robot"
+
+[[nodes]]
+id = "ann"
+type = "person"
+
+[[edges]]
+source = "robot"
+target = "ann"
+xyz = [1.5, -1.0, 0.0]
+
+[[edges]]
+source = "robot"
+target = "ann"
+content = "want_see"
+
+[[events]]
+at = 0.0
+action = "set_transform"
+source = "robot"
+target = "ann"
+xyz = [1.5, -1.0, 0.0]
+velocity = [0.0, 0.4, 0.0]
+""")
+    assert main(["simulate", str(scene), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["tracking_error_rad"]) == {"mean", "max"}
+    assert out["tracking_error_rad"]["mean"] < 0.03
+    assert main(["simulate", str(scene)]) == 0       # the readable summary prints it too
