@@ -219,6 +219,14 @@ def run_embedding_example(shell, block: Block) -> None:
     assert shown, "the README shows no output of the embedding example"
 
 
+def run_hooks_example(shell, block: Block) -> None:
+    """The listener example prints what the README shows after it (a simulated clock:
+    the same every time)."""
+    out = shell(emulator=False).python(block.text)
+    shown = [b for b in blocks() if b.lang == "text" and b.first.startswith("0.00 s  added")]
+    assert len(shown) == 1 and out.strip() == shown[0].text.strip()
+
+
 def not_code(shell, block: Block) -> None:
     """A directory listing or an example's output: nothing to run."""
 
@@ -235,6 +243,8 @@ BLOCKS = {
     "neck_driver/  protocol.py": not_code,
     '"""Look at a cup, then at a person walking by': run_embedding_example,
     "0.0 s  looking at -": not_code,
+    '"""Follow the server through its listener hooks': run_hooks_example,
+    "0.00 s  added person.alice.0": not_code,
     "neck run SCENARIO --port URL": run_shell_block,
     "neck emulate &": run_shell_block,
     "neck kg serve --listen": run_zenoh_section,
