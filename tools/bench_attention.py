@@ -35,6 +35,7 @@ import statistics
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -182,7 +183,8 @@ def pursuit(duration: float) -> dict:
     for distance in (1.5, 1.2):
         for policy in DWELLING:
             r = pursuit_trial(policy, distance=distance, duration=duration)
-            row = {"policy": policy, "distance_m": distance, "speed_m_s": 1.0}
+            row: dict[str, Any] = {"policy": policy, "distance_m": distance,
+                                   "speed_m_s": 1.0}
             for key in ("pursuit", "no_pursuit"):
                 t = r[key]["tracking_error_rad"]
                 row[key] = {"mean_rad": None if t is None else round(t["mean"], 4),
