@@ -7,7 +7,8 @@ the policy and never credited), asks the policy for a decision, credits ``credit
 (the paper's rule 3), moves and checks arrival, dwells, then credits the targets and, if
 the decision asks, the points seen in the fovea. A head that does not arrive, or a dwell
 the readings did not show in place for long enough (:mod:`.dwell`), credits nothing.
-Crediting keeps the round rule: no point is attended twice before every other point was.
+Targets that move are followed every tick while the head moves to them and dwells
+(:mod:`.pursuit`). Crediting keeps the round rule: no point is attended twice before every other point was.
 
 A reply lost on the line is a missing sample, not a failed cycle; a cycle that a fault
 does end leaves its decision pending, and the next cycle carries it out again without

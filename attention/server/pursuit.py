@@ -1,16 +1,16 @@
 """Pursuit: while the head moves to moving targets and dwells on them, it follows them.
 
-:class:`Pursuit` follows the targets of one decision whose aim poses move (their rates in
-the view exceed ``min_rate``). Every tick it re-reads where the targets are (the server's
-positions, seen through :func:`attention.sight.sight`), fits their aim's rate over the
-last ``window`` s, and sends the head a goal: the reference pose (the targets' mean aim
-plus the decision's offset from it) predicted for this tick, plus for each joint the
-distance it needs to brake from the targets' rate at its max_acceleration. A servo
-re-plans a goal written mid-move from its present velocity at full acceleration (the
-driver's velocity override), so a goal that far ahead holds the joint at the targets'
-speed: faster and it must brake, slower and it accelerates. The goal is clamped into the
-aim limits; the driver keeps velocity and acceleration within the joints' caps.
-docs/design.md ("Pursuit") says why this law and what it costs.
+:class:`Pursuit` watches the targets of one decision and follows them once they move
+(their rate in the view, or their frames seen moving in a tick). Every tick it re-reads
+where they are (the server's positions, through :func:`attention.sight.sight`), fits
+their aim's rate over the last ``window`` s, and sends the head a goal: the reference pose
+(their mean aim, or the decision's offset from it when centring them would lose one)
+predicted a tick ahead, plus each joint's braking distance from their rate at its
+max_acceleration. A servo re-plans a goal written mid-move from its present velocity at
+full acceleration (the driver's velocity override), so a goal that far ahead holds the
+joint at their speed: faster and it must brake, slower and it accelerates. The goal is
+clamped into the aim limits; the driver keeps velocity and acceleration within the
+joints' caps. docs/design.md ("Pursuit") says why this law and what it costs.
 """
 
 from __future__ import annotations
