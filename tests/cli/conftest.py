@@ -155,9 +155,8 @@ target = "cup"
 content = "want_see"
 """
 
-# The same scene with the cup in place from the start and only its want_see edge arriving:
-# no frame moves, so it has a lower bound (SCENARIO's cup transform arriving at 0.5 s
-# counts as a move: no bound).
+# The same scene with the cup in place from the start and only its want_see edge arriving
+# (in SCENARIO its transform arrives at 0.5 s too: an object appearing, not motion).
 STATIC = """
 schema = 1
 duration = 60.0
