@@ -131,7 +131,8 @@ def attention_points(ty: Types, s: PointsSample, stamp_ns: int, frame: str) -> A
 def attention_event(ty: Types, ev: Event, stamp_ns: int) -> Any:
     return ty.make(TYPES["attention_event"], header=header(ty, stamp_ns), t=float(ev.t),
                    kind=EVENT_KINDS.index(ev.kind), ids=list(ev.ids), detail=ev.detail,
-                   values=ev.values, info=json.dumps(dict(ev.info)) if ev.info else "")
+                   values=ev.values,
+                   info=json.dumps(dict(ev.info), default=str) if ev.info else "")
 
 
 def head_goal(ty: Types, g: Goal, stamp_ns: int, arrival_ns: int) -> Any:
@@ -144,7 +145,7 @@ def head_goal(ty: Types, g: Goal, stamp_ns: int, arrival_ns: int) -> Any:
 def run_info(ty: Types, info: RunInfo, stamp_ns: int) -> Any:
     return ty.make(TYPES["run_info"], header=header(ty, stamp_ns), t=float(info.t),
                    phase=RUN_PHASES.index(info.phase),
-                   data=json.dumps(dict(info.data), allow_nan=False))
+                   data=json.dumps(dict(info.data), default=str))
 
 
 # -- markers -----------------------------------------------------------------------------

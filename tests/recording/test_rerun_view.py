@@ -1,0 +1,72 @@
+"""The live view's logging, read back from an .rrd file with rerun's own reader; and our
+MCAP files open in rerun's MCAP reader (whole, and cut short with recovery)."""
+
+from __future__ import annotations
+
+import shutil
+from collections import Counter
+
+import pytest
+
+pytest.importorskip("rerun")
+
+from recording.records import Goal, JointSample, PointsSample, Scene  # noqa: E402
+from recording.rerun_view import OPTICAL, RerunView, open_stream  # noqa: E402
+
+from .conftest import GEOMETRY, synthetic_run  # noqa: E402
+from .test_recorder import record  # noqa: E402
+
+
+def rows(path) -> Counter:
+    from rerun.chunk import RrdReader
+
+    out: Counter = Counter()
+    for chunk in RrdReader(path).stream():
+        out[chunk.entity_path.lstrip("/")] += chunk.num_rows
+    return out
+
+
+def test_every_record_kind_reaches_its_entity(tmp_path):
+    records = synthetic_run(120)
+    sink = open_stream("file", path=tmp_path / "view.rrd")
+    view = RerunView(sink.stream, GEOMETRY)
+    for r in records:
+        view.log(r)
+    sink.close()
+    got = rows(tmp_path / "view.rrd")
+    n = {kind: sum(isinstance(r, kind) for r in records)
+         for kind in (JointSample, PointsSample, Goal, Scene)}
+    assert got["world/points"] == got["world/targets"] == n[PointsSample]
+    assert got["timeline/max_unattended"] == n[PointsSample] + 1      # + its series name
+    assert got["timeline/joints"] == n[JointSample] + 1
+    # the joint transforms: one per sample, and the rest pose logged with the statics
+    assert got["world/pan"] == got["world/pan/tilt"] == n[JointSample] + 1
+    assert got["timeline/goal"] == n[Goal] + 1 and got["world/tour"] == n[Goal]
+    assert got["world/scene"] == n[Scene]
+    for static in (f"{OPTICAL}/image", f"{OPTICAL}/fovea", OPTICAL, "world"):
+        assert got[static] == 1
+    assert got["events"] > 0
+
+
+def test_bad_mode():
+    with pytest.raises(ValueError):
+        open_stream("hologram")
+
+
+def test_our_recordings_open_in_reruns_mcap_reader(tmp_path):
+    from rerun.chunk import McapReader
+
+    records = synthetic_run(80)
+    record(tmp_path / "run.mcap", records)
+    info = McapReader(tmp_path / "run.mcap", timeline_type="duration_ns").info()
+    assert info.profile == "ros2" and info.summary_source == "embedded"
+    assert {c.topic: c.message_count for c in info.channels}["/joint_states"] == 80
+    topics = {c.entity_path.lstrip("/").split("/")[0] for c in
+              McapReader(tmp_path / "run.mcap", timeline_type="duration_ns").stream()}
+    assert {"joint_states", "tf", "attention", "neck"} <= topics
+    # cut short: rerun recovers it too
+    data = (tmp_path / "run.mcap").read_bytes()
+    (tmp_path / "cut.mcap").write_bytes(data[: len(data) * 2 // 3])
+    cut = McapReader(tmp_path / "cut.mcap", timeline_type="duration_ns", recover=True).info()
+    assert cut.summary_source != "embedded" and cut.message_count > 0
+    shutil.rmtree(tmp_path)
