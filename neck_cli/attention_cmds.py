@@ -1,14 +1,9 @@
 """``neck simulate``: run an attention scenario on the emulated head in simulated time.
 
-Owns the command line and the printing of one trial; the trial itself is
-:func:`attention.simulate.simulate`. The ``--policy`` choices come from the policy
-registry, so a policy registered later appears here without a change.
-
     neck simulate SCENARIO --policy {paper,round-robin,scan} [--duration S] [--seed N] [--json]
 
-SCENARIO is a scenario file, or the name of a bundled scene (``exp1``,
-``exp2_one_table``, ``exp2_two_tables``, ``exp2_three_tables``). A bad scenario or
-argument exits 2 with the error on stderr; nothing runs.
+SCENARIO is a scenario file or a bundled scene's name; the ``--policy`` choices come from
+the policy registry. A bad scenario or argument exits 2 before anything runs.
 """
 
 from __future__ import annotations
@@ -18,7 +13,7 @@ import json
 import math
 import sys
 
-EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+from neck_cli.exits import EXIT_OK, EXIT_USAGE
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -46,14 +41,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def summary_reporters() -> list:
     """What ``neck simulate`` and ``neck run`` add to the trial's summary, the same for both
     (issue 8): the scene's lower bound (``lower_bound_s``, ``lower_bound``, ``bound_ratio``)."""
-    from attention.bounds import lower_bound_reporter
+    from attention.trials.bounds import lower_bound_reporter
 
     return [lower_bound_reporter]
 
 
 def run_simulate(args: argparse.Namespace) -> int:
-    from attention.scenario import ScenarioError, load_scenario, scenario_path
-    from attention.simulate import simulate
+    from attention.trials.scenario_file import ScenarioError, load_scenario, scenario_path
+    from attention.trials.simulate import simulate
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         print(f"neck simulate: --duration must be a positive number of seconds, "

@@ -1,37 +1,12 @@
 """``neck kg serve`` and ``neck kg dump``: a replica of the shared graph, and a look at one.
 
-Contracts::
-
     neck kg serve [SCENARIO] [--name NAME] [--listen EP]... [--connect EP]... [--scouting]
                   [--zenoh-config FILE] [--allow-remote]
     neck kg dump --connect ENDPOINT [--json] [--name NAME] [--timeout S] [--zenoh-config FILE]
 
-``serve`` holds a replica of the graph ``NAME`` (default ``neck``), optionally seeded with
-the ``[[nodes]]`` and ``[[edges]]`` of SCENARIO, which is one of two kinds of file:
-
-- a kg graph file (what :func:`kg.save_graph` writes): a TOML file whose top-level keys
-  are all among ``schema``, ``nodes`` and ``edges``, read by :func:`kg.load_graph`;
-- a scenario: any other file, or the name of a bundled scene, as for ``neck simulate``;
-  it is read and validated whole by the same loader
-  (:func:`attention.scenario.load_scenario`), so a scenario ``simulate`` refuses is
-  refused here (exit 2); its events, head and clients are checked but not run.
-
-The rule is the file's top-level keys: a scenario needs ``duration`` and ``robot``, which
-a graph file never has. An error says which kind the file was read as and that these two
-are accepted. ``serve`` prints the endpoint peers connect to alone on the first line of
-stdout, flushes, and serves until SIGINT or SIGTERM (exit 0). That endpoint, and the list
-on stderr, are where this process really listens (as Zenoh reports it): the default port
-held by another ``serve`` is not among them; a replica that listens nowhere exits 1
-before it seeds anything. Without ``--listen`` and ``--connect`` it uses the
-zero-configuration defaults (loopback only; see :mod:`kg.replicated.config`).
-``dump`` joins the graph through ENDPOINT, prints what that peer holds - readable by
-default, with ``--json`` one JSON object, the graph's ``to_dict()`` - and leaves.
-
-Exit codes: 0 success; 1 the network failed (no peer answered, Zenoh could not start, the
-replica listens nowhere, SCENARIO conflicts with the graph the peers hold); 2 bad usage or
-input (a flag, an endpoint, a scenario or graph file), before anything is published.
-
-Only parsing and printing live here; the replica is :class:`kg.replicated.ReplicatedGraph`.
+``serve`` prints the endpoint peers connect to alone on stdout's first line; a network
+failure is exit 1, bad input exit 2 before anything is published (``docs/design.md``,
+Command line: neck kg serve and neck kg dump).
 """
 
 from __future__ import annotations
@@ -43,9 +18,7 @@ import sys
 import threading
 
 from neck_cli.common import number_arg
-
-EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
-
+from neck_cli.exits import EXIT_FAIL, EXIT_OK, EXIT_USAGE
 
 _seconds = number_arg(float, lambda v: v > 0, "{value} must be > 0 s",
                       not_number="is not a number of seconds")
@@ -113,17 +86,16 @@ def _seed(name: str):
     A TOML file whose top-level keys are all among ``schema``, ``nodes`` and ``edges`` is
     a kg graph file, read by :func:`kg.load_graph`; anything else (a bundled scene's name
     included) is a scenario, read and validated whole by
-    :func:`attention.scenario.load_scenario` as ``neck simulate`` reads it.
+    :func:`attention.trials.scenario_file.load_scenario` as ``neck simulate`` reads it.
     """
-    import tomllib
-
     import kg
-    from attention.scenario import ScenarioError, load_scenario, scenario_path
+    from attention.trials.scenario_file import ScenarioError, load_scenario, scenario_path
+    from neck_driver.files import TOMLDecodeError, parse_toml
 
     path = scenario_path(name)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        data = parse_toml(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, TOMLDecodeError):
         data = None  # load_scenario says what is wrong with the file
     if isinstance(data, dict) and set(data) <= _GRAPH_FILE_KEYS:
         try:

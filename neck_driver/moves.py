@@ -1,39 +1,9 @@
-"""Planning a move of both joints: the profile registers each gets and when both arrive.
+"""Planning a move of both joints: the profile registers each gets, and when both arrive.
 
-Owns the choice of Profile Acceleration / Profile Velocity for a two-joint move under the
-velocity-based or time-based profile, given each joint's caps and distance, an optional peak
-velocity or duration, and the predicted arrival (the slower joint plus its timing excess).
-Checks the velocity and duration asked for (``LimitError``, nothing sent). Pure: no bus, no
-clock; ``neck`` calls it for ``move_to`` and ``predict_move_time``.
-
-Both joints arrive together:
-
-* velocity-based: the joint that needs longer at its caps keeps (V, A); the other gets V and
-  A scaled by the distance ratio (``profile.synchronize_velocity_based``: the same
-  normalised trajectory, a straight line in joint space), or, if that would exceed its own
-  caps, the registers that make it take the same time;
-* time-based: both get the same t3; t1 is the shortest that keeps each joint's acceleration
-  within max_acceleration.
-
-Resolution: velocity-based registers are whole units (0.024 rad/s, 0.37 rad/s^2), so a
-short move that must be slow (a Profile Velocity of a few units) can only be timed to within
-t1 = 64 V / A with A >= 1, i.e. some percent; the arrival returned is always that of the
-registers actually written, never the one asked for. Time-based profiles time to 1 ms.
-
-A joint still moving when the goal changes (``plan``'s ``speed``): the servo re-plans from
-its present velocity at the *new* Profile Acceleration, braking first if it moves away from
-the goal or too fast to stop before it (``profile``'s module docstring). Scaling that
-joint's acceleration down to synchronise it would make it brake gently from full speed and
-swing far past its goal (past the joint limits, seconds late). So a moving joint always
-gets its max_acceleration: velocity-based A = a_cap and V = the velocity asked for (default
-max_velocity); time-based the (t1, t3) whose derived acceleration D / ((t3 - t1) t1) is
-max_acceleration (rounded up, to brake no softer; t1 = 0, a dead stop, when the goal is
-a few thousandths of a tick away) and peak D / (t3 - t1) the velocity asked for. Braking at
-least as hard as any profile we wrote, it stops within the span of where it was going and
-where it is sent. Its arrival is that of the re-planned profile (braking included), not the
-from-rest formula. Joints at rest are planned as before and, if the moving joints arrive
-later, stretched to arrive with them; moving joints are not synchronised with each other (a
-duration asks each to arrive at that time, slowing its peak speed, never its acceleration).
+Given each joint's caps and distance and an optional peak velocity or duration (checked:
+``LimitError``, nothing sent), both joints arrive together; a joint still moving when the
+goal changes always gets its max_acceleration, so it never brakes softer than the profile
+it was on (``docs/design.md``, Driver: moves of both joints). Pure: no bus, no clock.
 """
 
 from __future__ import annotations
@@ -42,6 +12,7 @@ import math
 from dataclasses import dataclass
 
 from . import profile as prof
+from . import trajectory as tr
 from .errors import LimitError
 from .units import RAD_PER_TICK, RAD_S_PER_VELOCITY_UNIT, velocity_cap_units
 
@@ -184,7 +155,7 @@ class MovePlan:
 
     registers: Registers
     arrival_ms: float
-    shapes: dict[str, prof.Shape]
+    shapes: dict[str, tr.Shape]
 
 
 def plan(mode: str, caps: dict[str, JointCaps], dist: dict[str, float],
@@ -198,12 +169,12 @@ def plan(mode: str, caps: dict[str, JointCaps], dist: dict[str, float],
     """
     if not speed:
         whole = {n: int(round(dist[n])) for n in caps}
-        regs, t_ms = plan_move(mode, caps, whole, velocity, duration)
-        return MovePlan(regs, t_ms, {n: _rest_shape(mode, c, whole[n], regs[n])
-                                     for n, c in caps.items()})
+        at_rest, t_ms = plan_move(mode, caps, whole, velocity, duration)
+        return MovePlan(at_rest, t_ms, {n: _rest_shape(mode, c, whole[n], at_rest[n])
+                                        for n, c in caps.items()})
     check_request(caps, velocity, duration)
     regs: Registers = {}
-    shapes: dict[str, prof.Shape] = {}
+    shapes: dict[str, tr.Shape] = {}
     for n, u in speed.items():
         regs[n], shapes[n] = _moving(mode, caps[n], float(dist[n]), u, velocity, duration)
     rest = {n: c for n, c in caps.items() if n not in speed}
@@ -228,14 +199,14 @@ def plan(mode: str, caps: dict[str, JointCaps], dist: dict[str, float],
     return MovePlan(regs, t_ms, shapes)
 
 
-def _rest_shape(mode: str, c: JointCaps, d: int, reg: tuple[int, int]) -> prof.Shape:
+def _rest_shape(mode: str, c: JointCaps, d: int, reg: tuple[int, int]) -> tr.Shape:
     if d == 0:
-        return prof.REST
-    return prof.register_shape(mode, d, 0.0, reg[1], reg[0], velocity_limit=c.v_cap)
+        return tr.REST
+    return tr.register_shape(mode, d, 0.0, reg[1], reg[0], velocity_limit=c.v_cap)
 
 
 def _moving(mode: str, c: JointCaps, d: float, u: float, velocity: float | None,
-            duration: float | None) -> tuple[tuple[int, int], prof.Shape]:
+            duration: float | None) -> tuple[tuple[int, int], tr.Shape]:
     """Registers and motion of a joint moving at ``u`` tick/s towards a goal ``d`` ticks away:
     full acceleration, the peak speed asked for (or that meets ``duration``)."""
     vel = velocity or c.max_velocity
@@ -244,11 +215,11 @@ def _moving(mode: str, c: JointCaps, d: float, u: float, velocity: float | None,
 
         def make(peak_rad_s: float):
             t1, t3 = _time_registers(c, d, a_t, peak_rad_s / RAD_PER_TICK / 1000.0)
-            return (t1, t3), prof.register_shape(mode, d, u, t3, t1, velocity_limit=c.v_cap)
+            return (t1, t3), tr.register_shape(mode, d, u, t3, t1, velocity_limit=c.v_cap)
     else:
         def make(peak_rad_s: float):
             v = max(1, min(c.v_cap, math.floor(peak_rad_s / RAD_S_PER_VELOCITY_UNIT + 1e-9)))
-            return (c.a_cap, v), prof.register_shape(mode, d, u, v, c.a_cap,
+            return (c.a_cap, v), tr.register_shape(mode, d, u, v, c.a_cap,
                                                      velocity_limit=c.v_cap)
     reg, shape = make(vel)
     if duration is None:

@@ -1,31 +1,10 @@
 """The serial port: the only place that opens one.
 
-Owns ``NeckPort``, a subclass of the SDK's ``PortHandler`` that
-
-* opens any pyserial URL with ``serial.serial_for_url``: device paths, ``spy://``,
-  ``socket://``, ``hwgrep://``, ``loop://`` and our ``fake://NAME`` (the package
-  ``neck_driver.fake`` is registered in ``serial.protocol_handler_packages`` here, by name:
-  the emulator is imported by pyserial only when a ``fake://`` URL is opened);
-* replaces the SDK's busy-wait. The SDK's packet handler polls ``readPort`` on a port opened
-  with ``timeout=0`` until ``isPacketTimeout()``, and pads every timeout with 2 x 16 ms
-  (``LATENCY_TIMER * 2 + 2``). Here ``readPort`` blocks in the OS (select) until the bytes
-  are there or the packet deadline passes, so waiting costs next to no CPU, and the deadline
-  is what the reply really needs: the bytes on the wire at 10 bits a byte (8N1), the Return
-  Delay Time of each expected reply (register 9, 2 us a unit), the USB latency (the FTDI
-  latency timer from sysfs for ttyUSB devices, else ``latency_ms``) and a small margin for
-  the servo's processing and host scheduling, plus the bytes of an earlier packet without a
-  reply (a Sync Write) that are still being sent; all on ``time.monotonic()``;
-* guards each transaction with a real ``threading.RLock`` (``transaction()``), released in
-  ``finally`` even when an exception interrupts it. The SDK's ``is_using`` flag is not a lock
-  and stays set after an exception ("port is in use" until restart); we clear it there too;
-* turns failures to open into ``PortError`` with the reason and the fix, and a port that
-  fails while in use (an unplugged adapter: pyserial's ``SerialException``, an ``OSError``
-  or a ``termios.error`` from the dead descriptor) into ``PortError`` with reason
-  ``"disconnected"``, so the layers above see one error tree.
-
-It does not own packets or retries (``bus``) and never sleeps on the simulated clock: its
-deadlines are about a real line. The emulator answers a ``fake://`` read at once when the
-bus runs on a simulated clock, and a short read marks the packet as timed out.
+``NeckPort`` is the SDK's ``PortHandler`` over ``serial.serial_for_url`` (device paths,
+``spy://``, ``socket://``, ``fake://NAME``, ...) with blocking reads whose deadline is what
+the reply needs (wire time, Return Delay, USB latency) instead of the SDK's spinning, a
+real lock around each transaction released in ``finally``, and every failure a
+``PortError``. It reports the clock its line runs on (``docs/design.md``, Driver: the port).
 """
 
 from __future__ import annotations
@@ -41,6 +20,7 @@ from pathlib import Path
 import serial
 from dynamixel_sdk import PortHandler
 
+from .clock import Clock, RealClock
 from .errors import NeckError, PortError
 
 try:
@@ -118,6 +98,9 @@ def _explain_open_error(url: str, exc: BaseException) -> PortError:
 class NeckPort(PortHandler):
     """SDK ``PortHandler`` over ``serial_for_url`` with blocking, budgeted reads."""
 
+    is_open: bool       # the SDK's attributes, which it does not annotate
+    port_name: str
+
     def __init__(self, url: str, *, baudrate: int = 1_000_000, latency_ms: float | None = None,
                  return_delay_us: float = DEFAULT_RETURN_DELAY_US,
                  margin_ms: float = DEFAULT_MARGIN_MS):
@@ -138,8 +121,9 @@ class NeckPort(PortHandler):
         self._deadline = 0.0
         self._expired = False
         self._late = 0             # bytes that had arrived when the deadline passed
-        self._read_timeout: float | None = None
+        self._read_timeout = 0.0    # the timeout the serial object has now
         self.last_timeout_s = 0.0  # the budget of the latest transaction, for diagnostics
+        self._real_clock = RealClock()
 
     # -- opening ---------------------------------------------------------------------------
 
@@ -156,7 +140,7 @@ class NeckPort(PortHandler):
         except (serial.SerialException, OSError, ValueError) as e:
             raise _explain_open_error(self.port_name, e) from e
         self.ser = ser
-        self._read_timeout = 0
+        self._read_timeout = 0.0
         self.is_open = True
         ser.reset_input_buffer()
         self.tx_time_per_byte = 1000.0 * BITS_PER_BYTE / self.baudrate  # ms, as the SDK
@@ -305,6 +289,25 @@ class NeckPort(PortHandler):
 
     # -- helpers for the bus -----------------------------------------------------------------
 
+    @property
+    def clock(self) -> Clock:
+        """The clock the line runs on: an emulated line's own (a ``fake://`` bus on a
+        simulated clock), else the real clock."""
+        clock = getattr(self.ser, "clock", None)
+        return clock if clock is not None else self._real_clock
+
+    def discard_input(self) -> None:
+        self.clearPort()
+
+    def send(self, packet: bytes) -> int:
+        return self.writePort(packet)
+
+    def receive(self, length: int) -> bytes:
+        return self.readPort(length)
+
+    def timed_out(self) -> bool:
+        return self.isPacketTimeout()
+
     def read_until_deadline(self, length: int) -> bytes:
         """Read up to ``length`` bytes, returning early only when all have arrived."""
         out = bytearray()
@@ -340,6 +343,8 @@ class SpinningUrlPort(PortHandler):
     ``timeout=0`` (the SDK's packet handler then spins until its padded timeout) and no lock.
     Not for use on a head.
     """
+
+    is_open: bool
 
     def setupPort(self, cflag_baud):  # noqa: N802 - the SDK's name
         if self.is_open:

@@ -28,9 +28,9 @@ import numpy as np  # noqa: E402
 from attention.clients import TABLE_POINTS, TableClient  # noqa: E402
 from attention.kinematics import HeadModel  # noqa: E402
 from attention.policies import policy_names  # noqa: E402
-from attention.scenario import bundled_scenarios  # noqa: E402
 from attention.server import AttentionServer  # noqa: E402
-from attention.simulate import build_fake_neck, simulate  # noqa: E402
+from attention.trials.scenario_file import bundled_scenarios  # noqa: E402
+from attention.trials.simulate import build_fake_neck, simulate  # noqa: E402
 from kg import Graph  # noqa: E402
 from neck_driver import profile  # noqa: E402
 from neck_driver.clock import SimClock  # noqa: E402
@@ -127,7 +127,8 @@ def cycle_cost(n_tables: int, repeat: int) -> dict:
         ours = (time.perf_counter() - t0) / repeat
         points = [server.store.get(pid) for pid in server.store.ids]
         epochs = server.store.epoch.tolist()
-        s = server._state
+        s = server.state
+        assert s is not None                 # start() read the head
         head = server.head
         reps = max(1, repeat // 10)
         t0 = time.perf_counter()
@@ -137,8 +138,10 @@ def cycle_cost(n_tables: int, repeat: int) -> dict:
         # Same answer as ours?
         decision, view, _ = server.decide()
         nb = naive_cycle(graph, points, head, cfg, s.pan.position, s.tilt.position, epochs)
-        same = nb is not None and decision.moves and \
-            math.isclose(nb[0], decision.pan, abs_tol=1e-9) and math.isclose(nb[1], decision.tilt, abs_tol=1e-9)
+        same = (nb is not None and decision is not None and decision.pan is not None
+                and decision.tilt is not None
+                and math.isclose(nb[0], decision.pan, abs_tol=1e-9)
+                and math.isclose(nb[1], decision.tilt, abs_tol=1e-9))
         client.close(remove_points=False)
         server.close()
     finally:

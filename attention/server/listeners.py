@@ -1,0 +1,41 @@
+"""The hooks through which metrics, logs and tests follow the attention server.
+
+:class:`ServerListener` names every event (points added and removed, samples, fixations,
+attend events, unreachable points, watchdog reports, faults); :func:`emit` is the one way
+the server calls them, on the server's thread. The server's ``listeners`` list is the
+registry: a listener appended mid-run hears the next event.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..policies import Decision
+
+__all__ = ["ServerListener", "emit"]
+
+
+class ServerListener:
+    """Hooks the server calls; override what you need (all no-ops here)."""
+
+    def on_points_added(self, ids: Sequence[str], t: float) -> None: ...
+    def on_points_removed(self, ids: Sequence[str], t: float) -> None: ...
+    def on_sample(self, t: float, state: Any, ids: Sequence[str], xyz: np.ndarray) -> None: ...
+    def on_attend(self, ids: Sequence[str], t: float, how: str) -> None: ...
+    def on_unreachable(self, pid: str, reason: str, t: float) -> None: ...
+    def on_fixation(self, decision: Decision, t: float) -> None: ...
+    def on_watchdog(self, goal: tuple[float, float], state: Any, t: float) -> None: ...
+    def on_fault(self, kind: str, info: dict, t: float) -> None:
+        """``kind``: "comm" (a failed transaction), "restored", "alert", "recovered",
+        "blocked" (targets blocked after an overload), "voltage" (input voltage out of
+        range: a warning)."""
+
+
+def emit(listeners: Iterable[ServerListener], name: str, *args: Any) -> None:
+    """Call hook ``name`` of every listener, in order. A listener's error is not caught
+    here: it reaches the server's loop like any other error of a cycle."""
+    for listener in listeners:
+        getattr(listener, name)(*args)
