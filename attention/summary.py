@@ -61,6 +61,9 @@ class RunResult:
     dwell_s: float
     moving: bool | None                # None: no scene to tell
     extra: dict[str, Any] = field(default_factory=dict)
+    # The run's start and end on its clock (not in the summary; a recording keeps them).
+    t0: float | None = None
+    t_end: float | None = None
 
     def summary(self) -> dict[str, Any]:
         """The ``neck simulate --json`` object."""

@@ -196,6 +196,13 @@ class AttentionSystem:
         return run is not None and run.started and not run.done.is_set()
 
     @property
+    def times(self) -> tuple[float | None, float | None]:
+        """The last run's start and end on the clock (``None`` until known): the metrics'
+        interval, which a recording keeps to replay them."""
+        run = self._run
+        return (None, None) if run is None else (run.t0, run.t_end)
+
+    @property
     def error(self) -> BaseException | None:
         """What ended the last run, if it was not a clean stop (a FaultStop, or a bug)."""
         return self._run.error if self._run is not None else None

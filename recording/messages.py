@@ -174,6 +174,18 @@ def _marker(ty: Types, stamp_ns: int, frame: str, ns: str, mid: int, kind: str,
         **fields)
 
 
+def tour_points(points: PointsSample, goal: Goal) -> np.ndarray:
+    """(K, 3): the centre of the goal's targets, then of each planned fixation, for the
+    points known to ``points``."""
+    where = {pid: i for i, pid in enumerate(points.ids)}
+    stops = []
+    for group in (goal.targets, *(entry.split() for entry in goal.tour)):
+        rows = [where[p] for p in group if p in where]
+        if rows:
+            stops.append(points.xyz[rows].mean(axis=0))
+    return np.asarray(stops, dtype=float).reshape(-1, 3)
+
+
 def marker_array(ty: Types, stamp_ns: int, geometry: HeadGeometry, *,
                  points: PointsSample | None = None, scene: Scene | None = None,
                  goal: Goal | None = None, scale_s: float = 10.0) -> Any:
@@ -199,11 +211,11 @@ def marker_array(ty: Types, stamp_ns: int, geometry: HeadGeometry, *,
                 points=[_point(ty, points.xyz[i]) for i in targets],
                 color=_color(ty, KIND_COLORS["target"])))
         if goal is not None:
-            tour = targets + [where[p] for p in goal.tour if p in where]
-            if len(tour) > 1:
+            stops = tour_points(points, goal)
+            if len(stops) > 1:
                 markers.append(_marker(
                     ty, stamp_ns, frame, "tour", 0, "LINE_STRIP", scale=(d / 4, 0, 0),
-                    points=[_point(ty, points.xyz[i]) for i in tour],
+                    points=[_point(ty, p) for p in stops],
                     color=_color(ty, KIND_COLORS["tour"])))
     for mid, (share, key) in enumerate(((1.0, "frustum"), (geometry.fovea, "fovea"))):
         markers.append(_marker(

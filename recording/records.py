@@ -115,7 +115,8 @@ class Event:
 @dataclass(frozen=True)
 class Goal:
     """A commanded move: its goal (rad), the targets it is for, the predicted arrival on
-    the run's clock, and the policy's planned next fixations (``tour``, ids) if any."""
+    the run's clock, and the policy's planned next fixations if any (``tour``: one entry
+    per fixation, its point ids separated by spaces)."""
 
     t: float
     targets: tuple[str, ...]

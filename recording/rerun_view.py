@@ -24,6 +24,7 @@ import numpy as np
 
 from .colors import KIND_COLORS, unattended_colors
 from .frames import OPTICAL_ROTATION, frustum_lines, quat_y, quat_z
+from .messages import tour_points
 from .records import (
     Event,
     Goal,
@@ -154,9 +155,8 @@ class RerunView:
         pts = self._points
         if pts is None:
             return
-        where = {pid: i for i, pid in enumerate(pts.ids)}
-        rows = [where[p] for p in goal.targets + goal.tour if p in where]
-        strips = [pts.xyz[rows]] if len(rows) > 1 else []
+        stops = tour_points(pts, goal)
+        strips = [stops] if len(stops) > 1 else []
         self._log("world/tour", self.rr.LineStrips3D(strips, colors=_rgba(KIND_COLORS["tour"])))
 
 

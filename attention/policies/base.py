@@ -95,6 +95,9 @@ class Decision:
     dwell: float | None = None         # None: the server's dwell
     velocity: float | None = None      # peak speed of the move, None: the joints' maximum
     note: str = ""
+    # The fixations the policy plans after this one, each its point ids (a viewer draws
+    # the tour); empty for a policy that does not plan ahead.
+    tour: tuple[tuple[str, ...], ...] = ()
 
     def __post_init__(self) -> None:
         if self.credit_fovea not in (False, True, "dwell", "sweep"):

@@ -73,6 +73,16 @@ def camera_covers(head: HeadModel, xyz: np.ndarray, margin: float = 0.0):
     return covers
 
 
+def _tour_after(plan: Any, key: int) -> tuple[tuple[str, ...], ...]:
+    """The plan's fixations after ``key`` once round the cycle, each its point ids."""
+    if plan is None:
+        return ()
+    fixations = plan.fixations
+    keys = [f.key for f in fixations]
+    i = keys.index(key) + 1 if key in keys else 0
+    return tuple(f.point_ids for f in fixations[i:] + fixations[:i])
+
+
 def longest_wait(plan: Any, cursor: Any, pose: Sequence[float], now: float,
                  last: Mapping[str, float], metric: Any, loops: int = 2) -> float:
     """The longest wait of the walk from here: simulate ``cursor`` (a copy: it is
@@ -227,7 +237,8 @@ class CoveragePolicy(Policy):
         return Decision(pose[0], pose[1],
                         targets=target.credit or fx.point_ids, credit_fovea="dwell",
                         note=f"fixation {fx.key} ({len(fx.point_ids)} points), "
-                             f"cycle {target.cycle}")
+                             f"cycle {target.cycle}",
+                        tour=_tour_after(planner.plan, fx.key))
 
     def _slide(self, planner: CoveragePlanner, target: Any, view: PointView,
                targets: np.ndarray, covers: Any, state: HeadState, ctx: Context

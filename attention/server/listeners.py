@@ -1,7 +1,8 @@
 """The hooks through which metrics, logs and tests follow the attention server.
 
 :class:`ServerListener` names every event (points added and removed, samples, fixations,
-attend events, unreachable points, watchdog reports, faults); :func:`emit` is the one way
+moves commanded and their predicted arrivals, attend events, unreachable points, watchdog
+reports, faults); :func:`emit` is the one way
 the server calls them, on the server's thread. The server's ``listeners`` list is the
 registry: a listener appended mid-run hears the next event.
 """
@@ -27,6 +28,10 @@ class ServerListener:
     def on_attend(self, ids: Sequence[str], t: float, how: str) -> None: ...
     def on_unreachable(self, pid: str, reason: str, t: float) -> None: ...
     def on_fixation(self, decision: Decision, t: float) -> None: ...
+    def on_move(self, targets: Sequence[str], goal: tuple[float, float], arrival: float,
+                t: float) -> None:
+        """A move to ``goal`` (pan, tilt) was commanded at ``t`` for ``targets``;
+        ``arrival`` is the head's predicted arrival (its servo profile's)."""
     def on_watchdog(self, goal: tuple[float, float], state: Any, t: float) -> None: ...
     def on_fault(self, kind: str, info: dict, t: float) -> None:
         """``kind``: "comm" (a failed transaction), "restored", "alert", "recovered",

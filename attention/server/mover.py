@@ -72,6 +72,7 @@ class Mover:
         except LimitError as exc:
             logger.warning("move to (%.3f, %.3f) refused: %s", pan, tilt, exc)
             return False
+        self._emit("on_move", targets, (pan, tilt), arrival, t0)
         self.ticker.wait_until(arrival)
         if self.arrived(pan, tilt):
             return True

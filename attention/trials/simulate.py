@@ -24,7 +24,8 @@ from ..clients import AttentionClient, make_clients
 from ..kinematics import HeadModel
 from ..metrics import Metrics, Report
 from ..policies import Policy, make_policy
-from ..server import AttentionServer
+from ..scene import TickHook
+from ..server import AttentionServer, ServerListener
 from ..summary import MetricsRecorder, RunResult
 from .scenario import Scenario
 from .scenario_file import load_scenario
@@ -66,7 +67,9 @@ class Simulation:
     def __init__(self, scenario: Scenario, policy: Policy | str = "paper", *, seed: int = 0,
                  dwell: float = 1.0, tick: float = 0.025, record_timeline: bool = False,
                  settle_velocity: float = 0.05,
-                 servo_options: dict[str, dict[str, Any]] | None = None, **server_options: Any):
+                 servo_options: dict[str, dict[str, Any]] | None = None,
+                 listeners: Sequence[ServerListener] = (), hooks: Sequence[TickHook] = (),
+                 **server_options: Any):
         from neck_driver.clock import SimClock
 
         self.scenario = scenario
@@ -88,7 +91,8 @@ class Simulation:
             server = AttentionServer(
                 self.graph, self.neck, config=self.config, policy=self.policy, clock=self.clock,
                 robot=scenario.robot, dwell=dwell, tick=tick, seed=seed,
-                settle_velocity=settle_velocity, listeners=[MetricsRecorder(self.metrics)],
+                settle_velocity=settle_velocity,
+                listeners=[MetricsRecorder(self.metrics), *listeners],
                 **server_options)
             self.t0 = self.clock.now()
             self.metrics.start(self.t0)
@@ -96,6 +100,7 @@ class Simulation:
             self.clients = make_clients(self.graph, server, clock=self.clock,
                                         points=scenario.client_points)
             server.tick_hooks.append(self.pump)
+            server.tick_hooks.extend(hooks)
         except BaseException:
             self._close(server)
             raise
@@ -134,6 +139,7 @@ def simulate(scenario: Scenario | str | Path, policy: Policy | str = "paper", *,
              duration: float | None = None, seed: int = 0, dwell: float = 1.0,
              tick: float = 0.025, record_timeline: bool = False,
              reporters: Sequence[Callable[[Simulation, Report], dict[str, Any]]] = (),
+             listeners: Sequence[ServerListener] = (), hooks: Sequence[TickHook] = (),
              **server_options: Any) -> RunResult:
     """Run one trial in simulated time and return its metrics.
 
@@ -141,7 +147,9 @@ def simulate(scenario: Scenario | str | Path, policy: Policy | str = "paper", *,
     raises :class:`attention.trials.scenario_file.ScenarioError` before anything is built).
     ``duration`` overrides the scenario's. Each of ``reporters`` is called with the
     finished :class:`Simulation` and its report, before the stack is closed; the keys it
-    returns join the summary (e.g. a lower bound of the scene). ``server_options`` go to
+    returns join the summary (e.g. a lower bound of the scene). ``listeners`` hear the
+    server after the metrics do, ``hooks`` run at every tick after the scenario's events (a
+    recorder, a live view, a pacer to wall time). ``server_options`` go to
     :class:`AttentionServer` (``arrive_tolerance``, ``watchdog_s``, ``rest``, ...).
     """
     if not isinstance(scenario, Scenario):
@@ -151,13 +159,15 @@ def simulate(scenario: Scenario | str | Path, policy: Policy | str = "paper", *,
         raise ValueError(f"duration must be > 0 s, got {duration}")
     wall0 = time.perf_counter()
     with Simulation(scenario, policy, seed=seed, dwell=dwell, tick=tick,
-                    record_timeline=record_timeline, **server_options) as sim:
+                    record_timeline=record_timeline, listeners=listeners, hooks=hooks,
+                    **server_options) as sim:
         report = sim.run(duration)
         wall = time.perf_counter() - wall0
         name = sim.policy.name or type(sim.policy).__name__
         cycles = sim.server.cycles
+        t0 = sim.t0
         extra: dict[str, Any] = {}
         for reporter in reporters:
             extra.update(reporter(sim, report))
     return RunResult(scenario.name, name, duration, report, wall, cycles, seed, tick, dwell,
-                     scenario.moving, extra)
+                     scenario.moving, extra, t0=t0, t_end=t0 + duration)

@@ -6,4 +6,5 @@ float64 pan                     # goal (rad)
 float64 tilt                    # goal (rad)
 builtin_interfaces/Time arrival # predicted arrival (the servo profile's prediction)
 float64 arrival_t               # the same on the run's clock (s)
-string[] tour                   # the policy's planned next fixations, when it has a plan
+string[] tour                   # the policy's planned next fixations, when it has a plan:
+                                # one entry per fixation, its point ids separated by spaces

@@ -54,7 +54,7 @@ def synthetic_run(n: int, tick: float = 0.025) -> list:
         out.append(PointsSample(t, IDS, xyz + [0.0, 0.001 * i, 0.0], np.array([t, t / 2, t]),
                                 seen, (IDS[i % 3],)))
         if i % 40 == 0:
-            out.append(Goal(t, (IDS[i % 3],), pan, -0.2, t + 0.4, IDS[:2]))
+            out.append(Goal(t, (IDS[i % 3],), pan, -0.2, t + 0.4, (IDS[0], " ".join(IDS[1:]))))
             out.append(Event(t, "fixation", (IDS[i % 3],), "", (pan, -0.2)))
         if i % 40 == 20:
             out.append(Event(t, "attend", (IDS[i % 3],), "dwell"))
