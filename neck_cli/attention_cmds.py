@@ -1,9 +1,14 @@
 """``neck simulate``: run an attention scenario on the emulated head in simulated time.
 
-    neck simulate SCENARIO --policy {paper,round-robin,scan} [--duration S] [--seed N] [--json]
+    neck simulate SCENARIO [--policy NAME[,NAME...]] [--duration S] [--seed N] [--json]
+                  [--plot DIR] [--record PATH] [--view [MODE] [--speed X]]
 
-SCENARIO is a scenario file or a bundled scene's name; the ``--policy`` choices come from
-the policy registry. A bad scenario or argument exits 2 before anything runs.
+SCENARIO is a scenario file or a bundled scene's name; the ``--policy`` names come from
+the policy registry, several separated by commas (one trial each, one summary each: with
+``--json`` one JSON object a line). ``--plot DIR`` draws the demo's figures for the scene
+and these policies into DIR. ``--record`` and ``--view`` (one policy) record the trial
+and show it live (:mod:`neck_cli.capture`); ``--speed`` paces it for the view. A bad
+scenario or argument, or a missing optional extra, exits 2 before anything runs.
 """
 
 from __future__ import annotations
@@ -12,7 +17,9 @@ import argparse
 import json
 import math
 import sys
+from typing import Any
 
+from neck_cli.capture import Capture, add_capture_options, check_capture, missing_extra
 from neck_cli.exits import EXIT_OK, EXIT_USAGE
 
 
@@ -28,14 +35,33 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("scenario", metavar="SCENARIO",
                    help="scenario file, or a bundled scene: exp1, exp2_one_table, "
                         "exp2_two_tables, exp2_three_tables")
-    p.add_argument("--policy", choices=policy_names(), default="paper",
-                   help="selection policy (default: paper)")
+    p.add_argument("--policy", type=policies_arg, default=["paper"], metavar="NAME[,NAME...]",
+                   help=f"selection policy, or several separated by commas: "
+                        f"{', '.join(policy_names())} (default: paper)")
     p.add_argument("--duration", type=float, metavar="S",
                    help="simulated seconds (default: the scenario's duration)")
     p.add_argument("--seed", type=int, default=0, metavar="N",
                    help="seed of the emulator and the policy's random generator (default 0)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=run_simulate)
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object (one a line for several policies)")
+    p.add_argument("--plot", metavar="DIR",
+                   help="draw the demo's figures of this scene and these policies into DIR "
+                        "(needs matplotlib: neck[plot])")
+    add_capture_options(p, view=True, speed=True)
+    p.set_defaults(func=run_simulate, _parser=p)
+
+
+def policies_arg(text: str) -> list[str]:
+    """``paper,coverage`` -> the registered policy names, each once, in order."""
+    from attention.policies import policy_names
+
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    known = policy_names()
+    bad = [n for n in names if n not in known]
+    if not names or bad:
+        raise argparse.ArgumentTypeError(
+            f"unknown policy {', '.join(bad) or repr(text)}; known: {', '.join(known)}")
+    return list(dict.fromkeys(names))
 
 
 def summary_reporters() -> list:
@@ -48,7 +74,6 @@ def summary_reporters() -> list:
 
 def run_simulate(args: argparse.Namespace) -> int:
     from attention.trials.scenario_file import ScenarioError, load_scenario, scenario_path
-    from attention.trials.simulate import simulate
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         print(f"neck simulate: --duration must be a positive number of seconds, "
@@ -58,19 +83,118 @@ def run_simulate(args: argparse.Namespace) -> int:
         print(f"neck simulate: --seed must be a non-negative integer, got {args.seed}",
               file=sys.stderr)
         return EXIT_USAGE
+    problem = check_capture(args)
+    if problem is None and len(args.policy) > 1 and (args.record or args.view):
+        problem = "--record and --view follow one trial: give one --policy"
+    if problem is None and args.plot is not None:
+        problem = _check_plot_dir(args.plot) or missing_extra("matplotlib", "plot")
+        problem = problem and f"--plot: {problem}"
+    if problem:
+        print(f"neck simulate: {problem}", file=sys.stderr)
+        return EXIT_USAGE
     try:
         scenario = load_scenario(scenario_path(args.scenario))
     except ScenarioError as exc:
         print(f"neck simulate: bad scenario: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    result = simulate(scenario, args.policy, duration=args.duration, seed=args.seed,
-                      reporters=summary_reporters())
-    summary = result.summary()
-    if args.json:
-        print(json.dumps(summary, sort_keys=False))
-    else:
-        print(format_summary(summary))
-    return EXIT_OK
+    runs: dict[tuple[str, str], dict[str, Any]] = {}
+    code = EXIT_OK
+    for policy in args.policy:
+        result, policy_obj, capture = _trial(args, scenario, policy)
+        summary = result.summary()
+        if args.json:
+            print(json.dumps(summary, sort_keys=False), flush=True)
+        else:
+            print(format_summary(summary), flush=True)
+        if args.plot is not None:
+            from attention.trials.experiments import plan_data, run_entry
+
+            runs[(scenario.name, policy)] = run_entry(
+                scenario.name, policy, summary, result.report, result.t0,
+                plan_data(policy_obj), result.wall_s)
+        if capture is not None:
+            code = max(code, capture.finish(result.t_end, end_data(result, summary,
+                                                                    policy_obj)))
+    if args.plot is not None:
+        from attention.trials.experiments import results_for, scene_picture
+        from attention.trials.figures import write_figures
+
+        results = results_for(runs, {scenario.name: scene_picture(scenario)}, dwell=1.0,
+                              seed=args.seed)
+        for path in write_figures(results, args.plot):
+            print(f"neck simulate: wrote {path}", file=sys.stderr)
+    return code
+
+
+def _check_plot_dir(path: str) -> str | None:
+    from pathlib import Path
+
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        return f"{p} exists and is not a directory"
+    if not p.exists() and not p.parent.is_dir():
+        return f"{p.parent} is not a directory"
+    return None
+
+
+def _trial(args: argparse.Namespace, scenario: Any, policy: str) -> tuple[Any, Any, Any]:
+    """One trial of ``policy``, recorded and viewed as the flags ask."""
+    from attention.kinematics import HeadModel
+    from attention.policies import make_policy
+    from attention.trials.simulate import simulate
+
+    policy_obj = make_policy(policy)
+    listeners: list[Any] = []
+    hooks: list[Any] = []
+    capture = None
+    if args.record or args.view:
+        from attention.trials.experiments import scene_picture
+        from neck_driver.clock import SimClock
+
+        config = scenario.head_config()
+        capture = Capture(args, "simulate", config, simulated=True, now=SimClock().now(),
+                          start=start_data(scenario, policy, args.seed, 1.0, 0.025, 0.05,
+                                           args.duration or scenario.duration,
+                                           picture=scene_picture(scenario)))
+        from recording.attention_feed import ScenarioWatch
+
+        listeners.append(capture.attention_feed(HeadModel.from_config(config)))
+        hooks.append(ScenarioWatch(scenario, capture.put))
+        pacer = capture.pacer(args.speed)
+        if pacer is not None:
+            hooks.append(pacer)
+    result = simulate(scenario, policy_obj, duration=args.duration, seed=args.seed,
+                      record_timeline=args.plot is not None, reporters=summary_reporters(),
+                      listeners=listeners, hooks=hooks)
+    return result, policy_obj, capture
+
+
+def start_data(scenario: Any, policy: str, seed: int, dwell: float, tick: float,
+               settle_velocity: float, duration: float, **more: Any) -> dict[str, Any]:
+    """The START description of an attention run (docs/recording.md)."""
+    return {"scenario": scenario.name, "policy": policy, "seed": seed, "dwell_s": dwell,
+            "tick_s": tick, "settle_velocity": settle_velocity, "moving": scenario.moving,
+            "duration_s": duration, **more}
+
+
+# The summary keys that the replay computes again from the recorded samples and events;
+# every other key of a run's summary goes into END as it is.
+_DERIVED = ("scenario", "policy", "duration_s", "points", "attended", "unattended_s",
+            "unattended_observed_s", "epoch_times_s", "epoch_rotation_rad", "fovea_fraction",
+            "observed_fraction", "rotation_rad", "unreachable", "watchdog", "per_point_max_s",
+            "per_point_max_observed_s", "cycles", "samples", "tick_s", "dwell_s", "seed",
+            "moving", "wall_s")
+
+
+def end_data(result: Any, summary: dict[str, Any], policy: Any = None) -> dict[str, Any]:
+    """The END description of an attention run (docs/recording.md)."""
+    from attention.trials.experiments import plan_data
+
+    return {"t0": result.t0, "t": result.t_end, "duration_s": summary["duration_s"],
+            "wall_s": summary["wall_s"], "cycles": summary["cycles"],
+            "points_ever_unreachable": summary["unreachable"],
+            "extra": {k: v for k, v in summary.items() if k not in _DERIVED},
+            "plan": plan_data(policy) if policy is not None else None}
 
 
 def format_summary(s: dict) -> str:

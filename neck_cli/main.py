@@ -24,6 +24,7 @@ COMMAND_MODULES = [
     "demo_cmds",
     "kg_cmds",
     "run_cmds",
+    "replay_cmds",
 ]
 
 

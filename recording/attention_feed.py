@@ -7,8 +7,8 @@ It runs on the server's thread, so it does only what a sample needs at once: cop
 floats, test the fovea (vectorised) and update the unattended clock; building messages,
 serializing, writing and drawing happen on the sinks' own threads.
 
-:func:`scene_records` gives the static part a view draws: the scene's items from the
-scenario's graph (tables, persons, objects) as boxes, and the fixed frames.
+:func:`scene_of` gives what a view draws of the scene: its tables, persons and objects as
+boxes where the graph has them; :class:`SceneWatch` hands it over again when it changes.
 """
 
 from __future__ import annotations
@@ -21,10 +21,10 @@ import numpy as np
 
 from attention.server import ServerListener
 
-from .records import Event, Goal, HeadGeometry, JointSample, PointsSample
+from .records import Event, Goal, HeadGeometry, JointSample, PointsSample, Scene, SceneItem
 from .unattended import UnattendedClock
 
-__all__ = ["AttentionFeed", "head_geometry"]
+__all__ = ["AttentionFeed", "SceneWatch", "ScenarioWatch", "head_geometry", "scene_of", "SCENE_SHAPES"]
 
 Sink = Callable[[Any], Any]
 
@@ -99,3 +99,70 @@ class AttentionFeed(ServerListener):
 
     def on_fault(self, kind: str, info: dict, t: float) -> None:
         self.put(Event(t, "fault", (), kind, (), _jsonable(info)))
+
+
+# The boxes a view draws for the stimulus types, in the node's frame: (centre, size), m.
+# They follow the clients' points: a table's surface at 0.75 m with seats at +-0.6 m, a
+# person's face at 1.6 m, an object at its frame's origin.
+SCENE_SHAPES = {
+    "table": ((0.0, 0.0, 0.725), (1.2, 0.6, 0.05)),
+    "person": ((0.0, 0.0, 0.85), (0.4, 0.4, 1.7)),
+    "object": ((0.0, 0.0, 0.0), (0.1, 0.1, 0.1)),
+}
+
+
+def scene_of(graph: Any, robot: str, t: float) -> Scene:
+    """The scene's tables, persons and objects where the graph has them now (robot
+    frame); a node whose frame does not resolve is left out."""
+    from .frames import quat_from_matrix
+
+    items = []
+    for kind, (centre, size) in SCENE_SHAPES.items():
+        for node in sorted(graph.nodes(kind), key=lambda n: n.id):
+            try:
+                m = np.asarray(graph.transform(node.id, robot), dtype=float)
+            except Exception:   # no transform to the robot (yet): nothing to draw
+                continue
+            xyz = m[:3, :3] @ np.asarray(centre) + m[:3, 3]
+            items.append(SceneItem(kind, node.id, (float(xyz[0]), float(xyz[1]),
+                                                   float(xyz[2])), size, robot,
+                                   quat_from_matrix(m[:3, :3])))
+    return Scene(t, tuple(items))
+
+
+class SceneWatch:
+    """A tick hook: every ``period_s`` of the run's clock, the scene as the graph has it,
+    handed to ``put`` when it changed (a person walked, a table came)."""
+
+    def __init__(self, graph: Any, robot: str, put: Sink, period_s: float = 0.5):
+        self.graph, self.robot, self.put = graph, robot, put
+        self.period_s = float(period_s)
+        self._next = -np.inf
+        self._items: tuple[SceneItem, ...] | None = None
+
+    def __call__(self, now: float) -> None:
+        if now < self._next:
+            return
+        self._next = now + self.period_s
+        scene = scene_of(self.graph, self.robot, now)
+        if scene.items != self._items:
+            self._items = scene.items
+            self.put(scene)
+
+
+class ScenarioWatch:
+    """A :class:`SceneWatch` on a scenario's own graph, played from the first tick (for a
+    simulation, whose graph is its own): the scene as the scenario has it at each time."""
+
+    def __init__(self, scenario: Any, put: Sink, period_s: float = 0.5):
+        self.scenario, self.put, self.period_s = scenario, put, period_s
+        self._pump: Any = None
+        self._watch: SceneWatch | None = None
+
+    def __call__(self, now: float) -> None:
+        if self._watch is None:
+            graph = self.scenario.build_graph()
+            self._pump = self.scenario.tick_hook(graph, now)
+            self._watch = SceneWatch(graph, self.scenario.robot, self.put, self.period_s)
+        self._pump(now)
+        self._watch(now)

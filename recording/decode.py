@@ -123,7 +123,7 @@ def _scene_items(array: Any) -> tuple[SceneItem, ...]:
     for mk in array.markers:
         if not mk.ns.startswith("scene."):
             continue
-        p, s = mk.pose.position, mk.scale
+        p, s, q = mk.pose.position, mk.scale, mk.pose.orientation
         items.append(SceneItem(mk.ns[len("scene."):], mk.text, (p.x, p.y, p.z),
-                               (s.x, s.y, s.z), mk.header.frame_id))
+                               (s.x, s.y, s.z), mk.header.frame_id, (q.x, q.y, q.z, q.w)))
     return tuple(items)

@@ -18,7 +18,7 @@ import numpy as np
 from .records import HeadGeometry, Transform
 
 __all__ = ["head_transforms", "static_head_transforms", "frustum_lines", "quat_z", "quat_y",
-           "OPTICAL_ROTATION"]
+           "quat_from_matrix", "OPTICAL_ROTATION"]
 
 # camera (x forward, y left, z up) -> optical (z forward, x right, y down): rpy(-pi/2, 0, -pi/2)
 OPTICAL_ROTATION = (-0.5, 0.5, -0.5, 0.5)
@@ -31,6 +31,28 @@ def quat_z(angle: float) -> tuple[float, float, float, float]:
 
 def quat_y(angle: float) -> tuple[float, float, float, float]:
     return (0.0, math.sin(angle / 2.0), 0.0, math.cos(angle / 2.0))
+
+
+def quat_from_matrix(m: np.ndarray) -> tuple[float, float, float, float]:
+    """The quaternion (x, y, z, w) of a 3x3 rotation matrix (Shepperd's method: the
+    largest of the four candidates keeps it well conditioned)."""
+    m = np.asarray(m, dtype=float)
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    cands = [tr, m[0, 0], m[1, 1], m[2, 2]]
+    k = int(np.argmax(cands))
+    if k == 0:
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q = ((m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, s / 4)
+    elif k == 1:
+        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = (s / 4, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s)
+    elif k == 2:
+        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q = ((m[0, 1] + m[1, 0]) / s, s / 4, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s)
+    else:
+        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q = ((m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, s / 4, (m[1, 0] - m[0, 1]) / s)
+    return (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
 
 
 def head_transforms(geometry: HeadGeometry, pan: float, tilt: float) -> tuple[Transform, ...]:

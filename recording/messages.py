@@ -224,8 +224,10 @@ def marker_array(ty: Types, stamp_ns: int, geometry: HeadGeometry, *,
             color=_color(ty, KIND_COLORS[key]), frame_locked=True))
     if scene is not None:
         for mid, item in enumerate(scene.items):
+            qx, qy, qz, qw = (float(q) for q in item.rotation)
             pose = ty.make("geometry_msgs/msg/Pose", position=_point(ty, item.xyz),
-                           orientation=ty.make("geometry_msgs/msg/Quaternion", w=1.0))
+                           orientation=ty.make("geometry_msgs/msg/Quaternion", x=qx, y=qy,
+                                               z=qz, w=qw))
             markers.append(_marker(ty, stamp_ns, item.frame, f"scene.{item.kind}", mid, "CUBE",
                                    scale=item.size, pose=pose,
                                    color=_color(ty, KIND_COLORS[item.kind]), text=item.name))

@@ -72,6 +72,11 @@ class Recorder:
                           finish=self.writer.close, name="recorder")
         self._stats: RecordingStats | None = None
 
+    @property
+    def dropped(self) -> dict[str, int]:
+        """Records dropped so far, by type name."""
+        return dict(self._pipe.stats.dropped)
+
     def record(self, record: Any) -> bool:
         """Queue ``record`` (one of :mod:`recording.records`); False if it was dropped."""
         return self._pipe.put(record)

@@ -150,13 +150,15 @@ class Transforms:
 @dataclass(frozen=True)
 class SceneItem:
     """A thing in the scene, drawn as a box: a table, a person or an object (``kind``, one
-    of :data:`SCENE_KINDS`), centred at ``xyz`` in ``frame`` with ``size`` (m)."""
+    of :data:`SCENE_KINDS`), centred at ``xyz`` in ``frame``, turned by ``rotation``
+    (quaternion x, y, z, w), with ``size`` (m)."""
 
     kind: str
     name: str
     xyz: Vec3
     size: Vec3
     frame: str = "robot"
+    rotation: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
 
     def __post_init__(self) -> None:
         if self.kind not in SCENE_KINDS:

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .decode import Recording
-from .records import Event, Health, JointSample, PointsSample
+from .records import Event, Health, JointSample, PointsSample, RunInfo, Scene
 
 __all__ = ["Replay", "replay", "joint_summary", "ReplayError"]
 
@@ -34,6 +34,7 @@ class Replay:
     complete: bool                       # the run ended and the file is whole
     report: Any = None                   # attention.metrics.Report (figures draw it)
     notes: list[str] = field(default_factory=list)
+    t0: float | None = None              # the metrics' start on the run's clock
 
 
 def replay(rec: Recording, *, record_timeline: bool = False) -> Replay:
@@ -58,13 +59,15 @@ def _attention(rec: Recording, start: dict, end: dict | None, notes: list[str],
                record_timeline: bool) -> Replay:
     from attention.kinematics import HeadModel
     from attention.metrics import Metrics
-    from attention.simulate import SimulationResult
+    from attention.summary import RunResult
     from neck_driver.config import HeadConfig
 
     head = HeadModel.from_config(HeadConfig.from_dict(start["head"]))
     metrics = Metrics(head, settle_velocity=start["settle_velocity"],
                       record_timeline=record_timeline)
-    t0 = float(start["t0"])
+    # The metrics' interval starts at END's t0; a run cut short starts at its first record.
+    first = next((r.t for r in rec.records if not isinstance(r, (RunInfo, Scene))), 0.0)
+    t0 = float(end["t0"]) if end is not None and end.get("t0") is not None else first
     metrics.start(t0)
     joints: JointSample | None = None
     last_t = t0
@@ -89,11 +92,11 @@ def _attention(rec: Recording, start: dict, end: dict | None, notes: list[str],
                      "sample, and what only the end records (cycles, wall time) is missing")
     report = metrics.report(t_end, points_ever_unreachable=ever)
     end = end or {}
-    result = SimulationResult(
+    result = RunResult(
         start["scenario"], start["policy"], end.get("duration_s", t_end - t0), report,
         end.get("wall_s", math.nan), end.get("cycles", 0), start["seed"], start["tick_s"],
         start["dwell_s"], start["moving"], dict(end.get("extra", {})))
-    return Replay(result.summary(), complete, report, notes)
+    return Replay(result.summary(), complete, report, notes, t0)
 
 
 def _event(metrics: Any, e: Event) -> None:

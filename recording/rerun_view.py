@@ -139,6 +139,7 @@ class RerunView:
             items = record.items
             self._log("world/scene", rr.Boxes3D(
                 centers=[i.xyz for i in items], sizes=[i.size for i in items],
+                quaternions=[i.rotation for i in items],
                 colors=[_rgba(KIND_COLORS[i.kind]) for i in items],
                 labels=[i.name for i in items]))
         elif isinstance(record, Event):

@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SCENES", "POLICIES", "run_one", "run_grid", "fovea_curve", "table_rows",
-           "scene_picture"]
+__all__ = ["SCENES", "POLICIES", "run_one", "run_grid", "run_entry", "results_for",
+           "fovea_curve", "table_rows", "scene_picture", "plan_data"]
 
 #: The paper's scenes (experiment 1, then experiment 2 with one, two and three tables).
 SCENES = ("exp1", "exp2_one_table", "exp2_two_tables", "exp2_three_tables")
@@ -55,7 +55,8 @@ def fovea_curve(timeline: Sequence[tuple], t0: float, step: float = SERIES_STEP_
             "rotation": arr[at, 4].round(5).tolist()}
 
 
-def _plan_data(policy: Any) -> dict[str, Any] | None:
+def plan_data(policy: Any) -> dict[str, Any] | None:
+    """A planning policy's final plan as plain data (the scene figure draws its tour)."""
     plan = getattr(policy, "plan", None)
     if plan is None:
         return None
@@ -65,9 +66,26 @@ def _plan_data(policy: Any) -> dict[str, Any] | None:
                            "holds": list(f.holds)} for f in plan.fixations]}
 
 
+def run_entry(scene: str, policy: str, summary: dict[str, Any], report: Any, t0: float,
+              plan: dict[str, Any] | None, wall_s: float) -> dict[str, Any]:
+    """A run of the results (the module docstring's shape) from a trial's summary and its
+    metrics report recorded with a timeline (a simulation's, or a recording's replay)."""
+    summary = dict(summary)
+    for k in ("per_point_max_s", "per_point_max_observed_s"):
+        summary.pop(k, None)
+    epochs = [{k: float(v) - (t0 if k in ("start", "end") else 0.0) for k, v in e.items()}
+              for e in report.epochs]
+    return {"scene": scene, "policy": policy, "summary": summary,
+            "series": fovea_curve(report.timeline, t0), "epochs": epochs, "plan": plan,
+            "wall_s": wall_s}
+
+
 def run_one(scene: str, policy: str, duration: float | None = None, seed: int = 0,
-            dwell: float = 1.0) -> dict[str, Any]:
-    """One trial of a bundled scene (or a scenario path) with a policy by name."""
+            dwell: float = 1.0, **options: Any) -> dict[str, Any]:
+    """One trial of a bundled scene (or a scenario path) with a policy by name;
+    ``options`` go to :func:`attention.trials.simulate.simulate` (``listeners``,
+    ``hooks``, ``reporters`` added to the lower bound). The run's full summary is in
+    ``full_summary``."""
     from ..policies import make_policy
     from .bounds import lower_bound_reporter
     from .scenario_file import bundled_scenarios, load_scenario
@@ -76,33 +94,30 @@ def run_one(scene: str, policy: str, duration: float | None = None, seed: int = 
     bundled = bundled_scenarios()
     scenario = load_scenario(bundled.get(scene, scene))
     pol = make_policy(policy)
-    captured: dict[str, Any] = {}
-
-    def series(sim: Any, report: Any) -> dict[str, Any]:
-        captured["series"] = fovea_curve(report.timeline, sim.t0)
-        captured["epochs"] = [{k: float(v) - (sim.t0 if k in ("start", "end") else 0.0)
-                               for k, v in e.items()} for e in report.epochs]
-        return {}
-
+    reporters = [lower_bound_reporter, *options.pop("reporters", ())]
     result = simulate(scenario, pol, duration=duration, seed=seed, dwell=dwell,
-                      record_timeline=True, reporters=[lower_bound_reporter, series])
+                      record_timeline=True, reporters=reporters, **options)
+    assert result.t0 is not None
     summary = result.summary()
-    for k in ("per_point_max_s", "per_point_max_observed_s"):
-        summary.pop(k, None)
-    return {"scene": scene, "policy": policy, "summary": summary,
-            "series": captured.get("series", {}), "epochs": captured.get("epochs", []),
-            "plan": _plan_data(pol), "wall_s": result.wall_s}
+    run = run_entry(scene, policy, summary, result.report, result.t0, plan_data(pol),
+                    result.wall_s)
+    run["full_summary"] = summary
+    return run
 
 
-def scene_picture(scene: str) -> dict[str, Any]:
+def scene_picture(scene: Any) -> dict[str, Any]:
     """What the scene pictures draw: the head, the tables (the frames placed in the robot
-    frame) and the points of the scene's largest static phase, in the robot frame, with
-    their target poses; ``static``: the scene has no events."""
+    frame) and the points of the scene's largest phase, in the robot frame, with their
+    target poses; ``static``: the scene has no events; ``phases``: the scene's phases
+    (start, end relative to the start, and their point counts). ``scene`` is a bundled
+    scene's name, a scenario path or a loaded scenario."""
     from ..kinematics import HeadModel
     from .bounds import scene_phases
+    from .scenario import Scenario
     from .scenario_file import bundled_scenarios, load_scenario
 
-    scenario = load_scenario(bundled_scenarios().get(scene, scene))
+    scenario = (scene if isinstance(scene, Scenario)
+                else load_scenario(bundled_scenarios().get(scene, scene)))
     config = scenario.head_config()
     head = HeadModel.from_config(config)
     phases = scene_phases(scenario)
@@ -120,6 +135,8 @@ def scene_picture(scene: str) -> dict[str, Any]:
         "pan_axis": list(head.pan_axis),
         "fovea_half_angles": list(head.fovea_half_angles),
         "pan_limits": list(head.pan_limits), "tilt_limits": list(head.tilt_limits),
+        "phases": [{"start": ph.start_s, "end": ph.end_s, "points": len(ph.ids)}
+                   for ph in phases],
     }
 
 
@@ -170,21 +187,34 @@ def run_grid(scenes: Sequence[str] = SCENES, policies: Sequence[str] = POLICIES,
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
 
+    ordered = {(s, p): runs[(s, p)] for s in scenes for p in policies}
+    for run in ordered.values():
+        run.pop("full_summary", None)
+    out = results_for(ordered, {scene: scene_picture(scene) for scene in scenes}, dwell=dwell,
+                      seed=seed)
+    out["wall_s"] = time.perf_counter() - wall0
+    return out
+
+
+def results_for(runs: dict[tuple[str, str], dict[str, Any]], pictures: dict[str, Any], *,
+                dwell: float, seed: int) -> dict[str, Any]:
+    """The results (the module docstring's shape) of ``runs`` keyed (scene, policy), in
+    the order of ``pictures`` (scene -> :func:`scene_picture`) and of the runs."""
     out: dict[str, Any] = {"schema": 1, "duration_s": None, "dwell_s": dwell, "seed": seed,
                            "scenes": {}}
-    for scene in scenes:
+    for scene, picture in pictures.items():
         entry: dict[str, Any] = {"policies": {}}
-        for policy in policies:
-            run = runs[(scene, policy)]
+        for (sc, policy), run in runs.items():
+            if sc != scene:
+                continue
             s = run["summary"]
             entry.setdefault("points", s["points"])
             entry.setdefault("lower_bound_s", s.get("lower_bound_s"))
             entry.setdefault("lower_bound", s.get("lower_bound"))
             out["duration_s"] = s["duration_s"] if out["duration_s"] is None else out["duration_s"]
             entry["policies"][policy] = run
-        entry["picture"] = scene_picture(scene)
+        entry["picture"] = picture
         out["scenes"][scene] = entry
-    out["wall_s"] = time.perf_counter() - wall0
     return out
 
 

@@ -5,9 +5,13 @@
 their paths: ``fig6_fovea_fraction.png`` (cumulative share of time with a point in the
 fovea, per scene and policy), ``fig7_epoch_time.png``, ``fig8_epoch_rotation.png``,
 ``table1_unattended.png`` (max unattended, seen and observed, against the scene's lower
-bound) and ``scene_<name>.png`` for the static scenes (from above and in pan/tilt, with
-the coverage tour and the paper policy's head path). matplotlib is imported lazily with
-the Agg backend, so nothing needs a display and importing this module is cheap.
+bound, with its value on each bar; a point never observed is a marked bar that does not
+set the scale) and ``scene_<name>.png`` for every scene (from above and in pan/tilt, with
+the coverage tour and the paper policy's head path; a scene with events is drawn in its
+largest phase). A scene whose point set changes (experiment 1's second table going on and
+off) has its phases shaded in the time plots. Every figure says what "paper (optimized)"
+is. matplotlib is imported lazily with the Agg backend, so nothing needs a display and
+importing this module is cheap.
 """
 
 from __future__ import annotations
@@ -25,6 +29,9 @@ POLICY_STYLE = {
     "scan": {"color": "#2ca02c", "marker": "^", "label": "scan"},
     "coverage": {"color": "#d62728", "marker": "D", "label": "coverage (ours)"},
 }
+PAPER_NOTE = ("paper (optimized): the paper's Algorithm 1 - no point twice before every "
+              "point once, then the least move time from the measured pose, points already "
+              "in the fovea count as attended")
 _TITLES = {
     "exp1": "experiment 1: 2 tables, table 2 on/off every 30 s",
     "exp2_one_table": "experiment 2: one table (10 points)",
@@ -58,7 +65,8 @@ def _grid(plt, n: int, title: str):
 
 
 def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
+    fig.text(0.005, 0.003, PAPER_NOTE, fontsize=7, color="0.35", ha="left", va="bottom")
+    fig.tight_layout(rect=(0, 0.03, 1, 1))
     fig.savefig(path, dpi=110)
     import matplotlib.pyplot as plt
 
@@ -66,11 +74,27 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
+def _shade_phases(ax, entry: dict[str, Any], duration: float | None) -> None:
+    """Shade the phases that hold fewer points than the scene's largest (experiment 1's
+    second table off) within the trial's ``duration``, labelled with their point count."""
+    end = duration if duration is not None else float("inf")
+    phases = [ph for ph in entry.get("picture", {}).get("phases", []) if ph["start"] < end]
+    most = max((ph["points"] for ph in phases), default=0)
+    labelled = False
+    for ph in phases:
+        if ph["points"] < most:
+            ax.axvspan(ph["start"], min(ph["end"], end), color="0.85", alpha=0.6, lw=0,
+                       zorder=0,
+                       label=None if labelled else f"fewer points ({ph['points']} of {most})")
+            labelled = True
+
+
 def _fig6(plt, results: dict[str, Any], path: Path) -> Path:
     scenes = results["scenes"]
     fig, axes = _grid(plt, len(scenes), "Figure 6: cumulative time with a point in the fovea "
                                         "(marks: end of an epoch)")
     for ax, (scene, entry) in zip(axes, scenes.items()):
+        _shade_phases(ax, entry, results.get("duration_s"))
         for policy, run in entry["policies"].items():
             st, s = _style(policy), run["series"]
             t = np.asarray(s.get("t", []))
@@ -94,6 +118,7 @@ def _per_epoch(plt, results: dict[str, Any], path: Path, key: str, title: str, y
     scenes = results["scenes"]
     fig, axes = _grid(plt, len(scenes), title)
     for ax, (scene, entry) in zip(axes, scenes.items()):
+        _shade_phases(ax, entry, results.get("duration_s"))
         for policy, run in entry["policies"].items():
             st = _style(policy)
             ends = [e["end"] for e in run["epochs"]]
@@ -116,24 +141,46 @@ def _table1(plt, results: dict[str, Any], path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(10, 4.8))
     width = 0.8 / len(policies)
     x = np.arange(len(scenes))
+
+    def summary(s: str, policy: str) -> dict[str, Any]:
+        return results["scenes"][s]["policies"][policy]["summary"]
+
+    # A point never observed (the neck never settled on it) waits the whole trial: such a
+    # bar is marked and clipped, so that it does not flatten every other bar.
+    never = {(s, p): summary(s, p)["unattended_observed_s"]["max"]
+             >= summary(s, p)["duration_s"] - 1e-6 for s in scenes for p in policies}
+    finite = [v for s in scenes for p in policies
+              for v in (summary(s, p)["unattended_s"]["max"],
+                        None if never[s, p] else summary(s, p)["unattended_observed_s"]["max"])
+              if v is not None]
+    finite += [results["scenes"][s].get("lower_bound_s") or 0.0 for s in scenes]
+    top = 1.18 * max(finite, default=1.0) or 1.0
     for j, policy in enumerate(policies):
         st = _style(policy)
-        seen = [results["scenes"][s]["policies"][policy]["summary"]["unattended_s"]["max"]
-                for s in scenes]
-        obs = [results["scenes"][s]["policies"][policy]["summary"]["unattended_observed_s"]["max"]
-               for s in scenes]
+        seen = [summary(s, policy)["unattended_s"]["max"] for s in scenes]
+        obs = [summary(s, policy)["unattended_observed_s"]["max"] for s in scenes]
         pos = x - 0.4 + width * (j + 0.5)
-        ax.bar(pos, obs, width * 0.9, color="none", edgecolor=st["color"], hatch="//", lw=0.8)
-        ax.bar(pos, seen, width * 0.9, color=st["color"], label=st["label"])
+        shown = [top if never[s, policy] else v for s, v in zip(scenes, obs)]
+        bars = ax.bar(pos, shown, width * 0.9, color="none", edgecolor=st["color"], hatch="//",
+                      lw=0.8)
+        ax.bar_label(bars, labels=["never\nobserved" if never[s, policy] else f"{v:.1f}"
+                                   for s, v in zip(scenes, obs)],
+                     fontsize=6, padding=1, color=st["color"])
+        for b, s in zip(bars, scenes):
+            if never[s, policy]:
+                b.set_hatch("xx")
+        bars = ax.bar(pos, seen, width * 0.9, color=st["color"], label=st["label"])
+        ax.bar_label(bars, fmt="%.1f", fontsize=6, label_type="center", color="white")
     for i, s in enumerate(scenes):
         lb = results["scenes"][s].get("lower_bound_s")
         if lb:
             ax.hlines(lb, i - 0.42, i + 0.42, colors="k", linestyles="--", lw=1.2,
                       label="lower bound (any schedule)" if i == 0 else None)
     ax.set_xticks(x, [_TITLES.get(s, s).split(": ", 1)[-1] for s in scenes], fontsize=8)
+    ax.set_ylim(0, top * 1.12)
     ax.set_ylabel("max unattended time of a point (s)")
-    ax.set_title("Table 1 at a glance: longest time a point waited "
-                 "(filled: seen; hatched: observed, neck settled)", fontsize=11)
+    ax.set_title("Table 1 at a glance: longest time a point waited (filled: seen; hatched: "
+                 "observed, neck settled; cross-hatched: never observed)", fontsize=10)
     ax.grid(axis="y", alpha=0.3)
     ax.legend(fontsize=8, loc="upper left")
     return _save(fig, path)
@@ -164,9 +211,11 @@ def _scene(plt, scene: str, entry: dict[str, Any], path: Path) -> Path:
     fig, (top, cam, ppr) = plt.subplots(1, 3, figsize=(17, 5.4),
                                         gridspec_kw={"width_ratios": [1.0, 1.25, 1.25]})
     n_fix = len(plan["fixations"]) if plan else 0
-    fig.suptitle(f"{_TITLES.get(scene, scene)}: coverage tour of {n_fix} fixations, planned "
-                 f"cycle {plan['cycle_time_s']:.1f} s" if plan else _TITLES.get(scene, scene),
-                 fontsize=12)
+    title = _TITLES.get(scene, scene)
+    if not pic.get("static", True):
+        title += f" - drawn with its largest point set ({len(ids)} points)"
+    fig.suptitle(f"{title}: coverage tour of {n_fix} fixations, planned cycle "
+                 f"{plan['cycle_time_s']:.1f} s" if plan else title, fontsize=12)
     # -- from above -------------------------------------------------------------------
     p0 = pic["pan_axis"]
     for fr in pic["frames"]:
@@ -203,8 +252,12 @@ def _scene(plt, scene: str, entry: dict[str, Any], path: Path) -> Path:
             xs, ys = _fovea_box(a, b, half)
             cam.plot(xs, ys, color=cmap(n % 10), lw=1.2,
                      label="fovea at a fixation (approx.)" if n == 0 else None)
-            cam.annotate(str(n + 1), np.degrees([a, b]), color=cmap(n % 10), fontsize=10,
-                         fontweight="bold", ha="center", va="center")
+            # On the box's top edge, not on the points inside it.
+            cam.annotate(str(n + 1), (np.degrees(a), max(ys)), color=cmap(n % 10),
+                         fontsize=9, fontweight="bold", ha="center", va="bottom",
+                         xytext=(0, 2), textcoords="offset points",
+                         bbox={"boxstyle": "round,pad=0.1", "fc": "white", "ec": "none",
+                               "alpha": 0.8})
         loop = np.vstack([poses, poses[:1]])
         for (a0, b0), (a1, b1) in zip(loop[:-1], loop[1:]):
             cam.annotate("", np.degrees([a1, b1]), np.degrees([a0, b0]),
@@ -248,6 +301,5 @@ def write_figures(results: dict[str, Any], out_dir: str | Path) -> list[Path]:
         _table1(plt, results, out / "table1_unattended.png"),
     ]
     for scene, entry in results["scenes"].items():
-        if entry["picture"].get("static") and "coverage" in entry["policies"]:
-            paths.append(_scene(plt, scene, entry, out / f"scene_{scene}.png"))
+        paths.append(_scene(plt, scene, entry, out / f"scene_{scene}.png"))
     return paths

@@ -29,7 +29,7 @@ def test_demo_writes_its_table_figures_and_json(tmp_path, capsys):
     for name in SCENES + POLICIES:
         assert name in table
     figures = ["fig6_fovea_fraction.png", "fig7_epoch_time.png", "fig8_epoch_rotation.png",
-               "table1_unattended.png", "scene_exp2_one_table.png",
+               "table1_unattended.png", "scene_exp1.png", "scene_exp2_one_table.png",
                "scene_exp2_two_tables.png", "scene_exp2_three_tables.png"]
     for name in figures:
         data = (out / name).read_bytes()
