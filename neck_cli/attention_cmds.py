@@ -113,8 +113,8 @@ def run_simulate(args: argparse.Namespace) -> int:
                 scenario.name, policy, summary, result.report, result.t0,
                 plan_data(policy_obj), result.wall_s)
         if capture is not None:
-            code = max(code, capture.finish(result.t_end, end_data(result, summary,
-                                                                    policy_obj)))
+            code = max(code, capture.finish(
+                result.t_end, end_data(result.t0, result.t_end, summary, policy_obj)))
     if args.plot is not None:
         from attention.trials.experiments import results_for, scene_picture
         from attention.trials.figures import write_figures
@@ -186,11 +186,13 @@ _DERIVED = ("scenario", "policy", "duration_s", "points", "attended", "unattende
             "moving", "wall_s")
 
 
-def end_data(result: Any, summary: dict[str, Any], policy: Any = None) -> dict[str, Any]:
-    """The END description of an attention run (docs/recording.md)."""
+def end_data(t0: float | None, t_end: float | None, summary: dict[str, Any],
+             policy: Any = None) -> dict[str, Any]:
+    """The END description of an attention run (docs/recording.md): the metrics' interval
+    on the run's clock, what the summary says that no sample holds, a planner's plan."""
     from attention.trials.experiments import plan_data
 
-    return {"t0": result.t0, "t": result.t_end, "duration_s": summary["duration_s"],
+    return {"t0": t0, "t": t_end, "duration_s": summary["duration_s"],
             "wall_s": summary["wall_s"], "cycles": summary["cycles"],
             "points_ever_unreachable": summary["unreachable"],
             "extra": {k: v for k, v in summary.items() if k not in _DERIVED},

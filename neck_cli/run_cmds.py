@@ -1,11 +1,14 @@
 """``neck run``: run an attention scenario in real time on a head.
 
     neck run SCENARIO --port URL [--config FILE] [--policy NAME] [--duration S] [--json]
+             [--record PATH] [--view [MODE]]
              [--kg-name NAME [--kg-listen EP]... [--kg-connect EP]... [--kg-scouting]
                              [--kg-allow-remote] [--kg-config FILE]]
 
 Ctrl-C or SIGTERM stop it at its next tick and bring the head to rest, a clean end (exit
 0); bad input is exit 2 before anything moves (``docs/design.md``, Command line: neck run).
+``--record`` and ``--view`` record the run and show it live (:mod:`neck_cli.capture`); they
+never slow the loop.
 """
 
 from __future__ import annotations
@@ -46,6 +49,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, metavar="S",
                    help="seconds to run (default: the scenario's duration)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    from neck_cli.capture import add_capture_options
+
+    add_capture_options(p, view=True)
     kg = p.add_argument_group(
         "shared graph (Zenoh)",
         "run on a replicated graph that planners in other processes write "
@@ -172,6 +178,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not args.port:
         _err("--port URL is required (or set NECK_PORT)")
         return EXIT_USAGE
+    from neck_cli.capture import check_capture
+
+    problem = check_capture(args)
+    if problem:
+        _err(problem)
+        return EXIT_USAGE
     flags = [f for f, v in (("--kg-listen", args.kg_listen), ("--kg-connect", args.kg_connect),
                             ("--kg-scouting", args.kg_scouting),
                             ("--kg-allow-remote", args.kg_allow_remote),
@@ -293,16 +305,20 @@ def _run(args, scenario, cfg, neck, duration: float, graph, kg_info) -> int:
         stop.set()
 
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    capture, listeners, hooks, policy = _capture(args, scenario, cfg, neck, duration, graph)
+    started = False
     try:
         # The scenario's own content defines the bound, on a shared graph too.
-        system = AttentionSystem(graph, neck, cfg, args.policy, neck.clock, scenario=scenario,
-                                 reporters=summary_reporters())
+        system = AttentionSystem(graph, neck, cfg, policy, neck.clock, scenario=scenario,
+                                 reporters=summary_reporters(), listeners=listeners,
+                                 hooks=hooks)
         try:
             system.start(duration)
         except Exception as exc:
             console.end()
             _err(f"the run could not start: {exc}")
             return EXIT_FAIL
+        started = True
         while not stop.is_set() and not system.wait(REFRESH_S):
             st = system.status()
             console.status("neck run: " + status_text(st, duration), st.time_s)
@@ -316,11 +332,40 @@ def _run(args, scenario, cfg, neck, duration: float, graph, kg_info) -> int:
             signal.signal(sig, h)
         for lg in loggers:
             lg.removeHandler(handler)
+        if capture is not None and not started:   # what it wrote stays readable
+            capture.finish(neck.clock.now(), {}, wait_view=False)
     if kg_info is not None:
         summary = {**summary, "kg": {**kg_info, "peers": graph.peers()}}
     if args.json:
         print(json.dumps(summary), flush=True)
     else:
         print(format_run(summary, args.port), flush=True)
+    code = EXIT_OK
+    if capture is not None:
+        from neck_cli.attention_cmds import end_data
+
+        t0, t_end = system.times
+        code = capture.finish(t_end if t_end is not None else neck.clock.now(),
+                              end_data(t0, t_end, summary, policy))
     # The error itself went to stderr as it happened (the log) and is in the summary.
-    return EXIT_FAIL if system.error is not None else EXIT_OK
+    return EXIT_FAIL if system.error is not None else code
+
+
+def _capture(args, scenario, cfg, neck, duration: float, graph):
+    """The recorder and view of the run if asked: (capture, listeners, hooks, policy)."""
+    from attention.policies import make_policy
+
+    policy = make_policy(args.policy)    # an object: END keeps a planning policy's plan
+    if not (args.record or args.view):
+        return None, [], [], policy
+    from attention.kinematics import HeadModel
+    from attention.trials.experiments import scene_picture
+    from neck_cli.attention_cmds import start_data
+    from neck_cli.capture import Capture
+
+    capture = Capture(args, "run", cfg, simulated=bool(getattr(neck.clock, "simulated", False)),
+                      now=neck.clock.now(),
+                      start=start_data(scenario, args.policy, 0, 1.0, 0.025, 0.05, duration,
+                                       picture=scene_picture(scenario)))
+    return (capture, [capture.attention_feed(HeadModel.from_config(cfg))],
+            [capture.scene_watch(graph, scenario.robot)], policy)
