@@ -3,7 +3,7 @@
 
     neck scan    --port URL [--baud BAUD | --all-bauds] [--json]
     neck look    --port URL --pan RAD --tilt RAD [--config FILE] [--wait] [--json]
-    neck monitor --port URL [--config FILE] [--once] [--json]
+    neck monitor --port URL [--config FILE] [--once] [--json] [--record PATH]
     neck doctor  --port URL [--config FILE] [--strict]
     neck config  --default | --check FILE | --apply --port URL [--config FILE]
 
@@ -56,6 +56,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _add_config(p)
     p.add_argument("--once", action="store_true", help="print one reading and exit")
     p.add_argument("--json", action="store_true", help="print JSON (one object a line)")
+    from neck_cli.capture import add_capture_options
+
+    add_capture_options(p, view=False)
     p.set_defaults(func=cmd_monitor, _parser=p)
 
     p = subparsers.add_parser("doctor", help="diagnose the port, the bus and the servos",
@@ -186,20 +189,16 @@ def cmd_look(args) -> int:
 # -- monitor ------------------------------------------------------------------------------------
 
 def cmd_monitor(args) -> int:
+    from neck_cli.capture import check_capture
+    from neck_cli.exits import EXIT_USAGE
+    from neck_cli.monitor import run_monitor
+
     url = need_port(args)
+    problem = check_capture(args)
+    if problem:
+        err("monitor", problem)
+        return EXIT_USAGE
     cfg = head_config(args)
     with connect_neck(url, cfg, apply=False, torque=False) as neck:
-        try:
-            while True:
-                st = neck.state()
-                if args.json:
-                    print(json.dumps(state_json(st)), flush=True)
-                else:
-                    print("\n".join(_state_lines(st)) + ("" if args.once else "\n"),
-                          flush=True)
-                if args.once:
-                    return EXIT_OK
-                neck.clock.sleep(0.1)
-        except KeyboardInterrupt:
-            return EXIT_OK
+        return run_monitor(args, neck, url)
 
