@@ -39,7 +39,10 @@ IDS = ("table.t1.0", "table.t1.1", "person.p1.0")
 
 def synthetic_run(n: int, tick: float = 0.025) -> list:
     """A run of ``n`` samples with every record kind, in the order a run makes them."""
-    out: list = [RunInfo(0.0, "start", {"kind": "test", "stamp_offset_s": 0.0}),
+    from neck_driver.config import default_config
+
+    out: list = [RunInfo(0.0, "start", {"command": "test", "stamp_offset_s": 0.0,
+                                        "head": default_config().to_dict()}),
                  Scene(0.0, (SceneItem("table", "t1", (1.5, 0.0, 0.7), (0.8, 1.2, 0.05)),
                              SceneItem("person", "p1", (2.0, 1.0, 0.9), (0.4, 0.4, 1.8)))),
                  Transforms(0.0, (Transform("robot", "t1", (1.5, 0.0, 0.7)),), static=True),

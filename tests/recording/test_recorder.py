@@ -73,7 +73,7 @@ def test_every_topic_and_count_read_back_by_mcap(tmp_path):
     assert {"points", "targets", "tour", "frustum", "fovea", "scene.table", "scene.person",
             "labels"} <= namespaces
     runs = [json.loads(m.data) for m in decoded["/neck/run_info"]]
-    assert runs == [{"kind": "test", "stamp_offset_s": 0.0}, {"cycles": 3}]
+    assert runs == [records[0].data, {"cycles": 3}]
 
 
 def test_marker_colours_follow_unattended_time(tmp_path):

@@ -70,3 +70,62 @@ def test_our_recordings_open_in_reruns_mcap_reader(tmp_path):
     cut = McapReader(tmp_path / "cut.mcap", timeline_type="duration_ns", recover=True).info()
     assert cut.summary_source != "embedded" and cut.message_count > 0
     shutil.rmtree(tmp_path)
+
+
+def _serve(argv: list[str], timeout: float = 120.0) -> tuple[str, str, int]:
+    """Run a neck command that ends up serving the web view; GET its address, then Ctrl-C.
+    Returns (the page, stdout, exit code)."""
+    import os
+    import re
+    import select
+    import signal
+    import subprocess
+    import sys
+    import time
+    import urllib.request
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    env = dict(os.environ, PYTHONPATH=str(root))
+    env.pop("DISPLAY", None)
+    env.pop("WAYLAND_DISPLAY", None)
+    proc = subprocess.Popen([sys.executable, "-m", "neck_cli.main", *argv],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=root, env=env)
+    try:
+        assert proc.stderr is not None
+        err, deadline, address = b"", time.monotonic() + timeout, None
+        while address is None:
+            assert time.monotonic() < deadline, err
+            if select.select([proc.stderr], [], [], 1.0)[0]:
+                chunk = os.read(proc.stderr.fileno(), 4096)
+                assert chunk, (proc.wait(), err)
+                err += chunk
+                found = re.search(rb"serving the view at (http://127\.0\.0\.1:\d+/\S*)", err)
+                address = found.group(1).decode() if found else None
+        with urllib.request.urlopen(address, timeout=30) as page:
+            html = page.read().decode(errors="replace")
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for pipe in (proc.stdout, proc.stderr):
+            if pipe is not None:
+                pipe.close()
+    return html, out.decode(), proc.returncode
+
+
+def test_neck_view_serves_the_web_viewer_on_loopback(tmp_path):
+    record(tmp_path / "run.mcap", synthetic_run(40))
+    html, _, code = _serve(["view", str(tmp_path / "run.mcap"), "--mode", "web"])
+    assert "<html" in html.lower() and code == 130
+
+
+def test_simulate_view_plays_and_serves_then_ctrl_c(tmp_path):
+    import json
+
+    html, out, code = _serve(["simulate", "exp2_one_table", "--duration", "2", "--json",
+                              "--view", "web", "--speed", "20"])
+    assert "<html" in html.lower() and code == 130
+    assert json.loads(out.splitlines()[0])["duration_s"] == 2.0
