@@ -94,7 +94,7 @@ def decode_messages(messages: Iterable[Message], info: Messages) -> Recording:
 
 
 def _points(p: Any) -> PointsSample:
-    xyz = np.array([(q.x, q.y, q.z) for q in p.positions], dtype=float).reshape(-1, 3)
+    xyz = np.asarray(p.positions, dtype=float).reshape(-1, 3)
     return PointsSample(p.t, tuple(p.ids), xyz, np.asarray(p.unattended, dtype=float),
                         np.asarray(p.in_fovea, dtype=bool), tuple(p.targets))
 

@@ -2,7 +2,8 @@
 
 :class:`LiveView` draws records in rerun on a thread of its own behind a bounded, lossy
 queue (:class:`recording.pipe.Pipe`): a viewer that falls behind drops frames, counted,
-and never holds the loop up. :class:`Pacer` is a tick hook that sleeps the loop's thread
+and never holds the loop up; it draws joint and point samples at most 20 times a second
+of the run's clock. :class:`Pacer` is a tick hook that sleeps the loop's thread
 so that simulated time runs at most ``speed`` times wall time - a simulation is otherwise
 over before a viewer has drawn it.
 """
@@ -22,10 +23,10 @@ __all__ = ["LiveView", "Pacer"]
 
 class LiveView:
     def __init__(self, sink: ViewSink, geometry: HeadGeometry, *, stamp_offset_s: float = 0.0,
-                 maxsize: int = 1024, scale_s: float = 10.0):
+                 maxsize: int = 1024, scale_s: float = 10.0, sample_period_s: float = 0.05):
         self.sink = sink
         self.view = RerunView(sink.stream, geometry, scale_s=scale_s,
-                              stamp_offset_s=stamp_offset_s)
+                              stamp_offset_s=stamp_offset_s, sample_period_s=sample_period_s)
         self._pipe = Pipe(self.view.log, maxsize=maxsize, name="live-view")
 
     @property

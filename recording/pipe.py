@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import queue
 import threading
+import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -127,6 +128,9 @@ class Pipe:
                     break
                 self._handle(item)
                 self.stats.handled += 1
+                # Hand the GIL over between items: the producer is a control loop that
+                # must not wait a whole switch interval (5 ms) behind this thread.
+                time.sleep(0)
             if self._finish is not None:
                 self._finish()
         except BaseException as exc:   # the loop must never see it: kept and reported

@@ -24,7 +24,7 @@ import numpy as np
 
 from .colors import KIND_COLORS, unattended_colors
 from .frames import OPTICAL_ROTATION, frustum_lines, quat_y, quat_z
-from .messages import tour_points
+from .markers import tour_points
 from .records import (
     Event,
     Goal,
@@ -60,10 +60,12 @@ def _rgba(c: Any) -> np.ndarray:
 class RerunView:
     """Logs records to ``stream`` (see the module docstring). Times are the run's clock:
     a ``duration`` timeline for simulated time, wall-clock timestamps when
-    ``stamp_offset_s`` maps the run's monotonic clock to wall time."""
+    ``stamp_offset_s`` maps the run's monotonic clock to wall time. With
+    ``sample_period_s`` joint and point samples are drawn at most that often."""
 
     def __init__(self, stream: Any, geometry: HeadGeometry, *, scale_s: float = 10.0,
-                 stamp_offset_s: float = 0.0, timeline: str = "time"):
+                 stamp_offset_s: float = 0.0, timeline: str = "time",
+                 sample_period_s: float = 0.0):
         import rerun as rr
 
         self.rr = rr
@@ -74,6 +76,10 @@ class RerunView:
         self.timeline = timeline
         self._points: PointsSample | None = None
         self._static_logged = False
+        # Joint and point samples closer than this (run clock) are skipped: a live view
+        # needs no more than the eye does, and rerun's logging is the view's cost.
+        self.sample_period_s = float(sample_period_s)
+        self._next = {JointSample: -np.inf, PointsSample: -np.inf}
 
     def _time(self, t: float) -> None:
         if self.offset:
@@ -109,6 +115,13 @@ class RerunView:
         rr = self.rr
         if not self._static_logged:
             self._static()
+        kind = type(record)
+        if kind in self._next:
+            if record.t < self._next[kind]:
+                if kind is PointsSample:
+                    self._points = record      # the tour is drawn on the latest points
+                return
+            self._next[kind] = record.t + self.sample_period_s
         self._time(record.t)
         if isinstance(record, JointSample):
             names = record.names

@@ -14,6 +14,7 @@ from typing import Any
 
 from . import messages as m
 from .frames import head_transforms, static_head_transforms
+from .markers import MARKER_ARRAY, marker_array, static_markers
 from .records import (
     Event,
     Goal,
@@ -42,7 +43,7 @@ TOPICS = {
     "tf": Topic("/tf", m.TYPES["tf_message"]),
     "tf_static": Topic("/tf_static", m.TYPES["tf_message"], latched=True),
     "diagnostics": Topic("/diagnostics", m.TYPES["diagnostics"]),
-    "markers": Topic("/attention/markers", m.TYPES["marker_array"]),
+    "markers": Topic("/attention/markers", MARKER_ARRAY),
     "points": Topic("/attention/points", m.TYPES["attention_points"]),
     "events": Topic("/attention/events", m.TYPES["attention_event"]),
     "goals": Topic("/attention/goals", m.TYPES["head_goal"]),
@@ -62,18 +63,24 @@ class Stamper:
 
 
 class Encoder:
-    """Records -> ``(Topic, stamp_ns, message)``; see the module docstring."""
+    """Records -> ``(Topic, stamp_ns, message)``; see the module docstring. Markers go out
+    at most every ``marker_period_s`` of the run's clock (and when the scene changes): a
+    picture for the eye, where ``/attention/points`` has every sample."""
 
     def __init__(self, ty: Types, geometry: HeadGeometry | None = None, *,
-                 stamper: Stamper | None = None, marker_scale_s: float = 10.0):
+                 stamper: Stamper | None = None, marker_scale_s: float = 10.0,
+                 marker_period_s: float = 0.1):
         self.ty = ty
         self.geometry = geometry
         self.stamp = stamper or Stamper()
         self.marker_scale_s = float(marker_scale_s)
-        self._scene: Scene | None = None
+        self.marker_period_s = float(marker_period_s)
         self._goal: Goal | None = None
         self._points: PointsSample | None = None
         self._static_sent = False
+        self._static_markers = (static_markers(ty, geometry, None) if geometry is not None
+                                else [])
+        self._next_markers = -float("inf")
 
     def encode(self, record: Any) -> list[tuple[Topic, int, Any]]:
         ty, g = self.ty, self.geometry
@@ -94,7 +101,9 @@ class Encoder:
             self._points = record
             frame = g.robot_frame if g is not None else "robot"
             out.append((TOPICS["points"], ns, m.attention_points(ty, record, ns, frame)))
-            out += self._markers(ns)
+            if record.t >= self._next_markers:
+                self._next_markers = record.t + self.marker_period_s
+                out += self._markers(ns)
         elif isinstance(record, Event):
             out.append((TOPICS["events"], ns, m.attention_event(ty, record, ns)))
         elif isinstance(record, Goal):
@@ -102,7 +111,8 @@ class Encoder:
             out.append((TOPICS["goals"], ns,
                         m.head_goal(ty, record, ns, self.stamp(record.arrival_t))))
         elif isinstance(record, Scene):
-            self._scene = record
+            if g is not None:
+                self._static_markers = static_markers(ty, g, record)
             out += self._markers(ns)
         elif isinstance(record, Transforms):
             topic = TOPICS["tf_static" if record.static else "tf"]
@@ -118,6 +128,6 @@ class Encoder:
     def _markers(self, ns: int) -> list[tuple[Topic, int, Any]]:
         if self.geometry is None:
             return []
-        return [(TOPICS["markers"], ns, m.marker_array(
-            self.ty, ns, self.geometry, points=self._points, scene=self._scene,
-            goal=self._goal, scale_s=self.marker_scale_s))]
+        return [(TOPICS["markers"], ns, marker_array(
+            self.ty, ns, self.geometry, points=self._points, goal=self._goal,
+            static=self._static_markers, scale_s=self.marker_scale_s))]

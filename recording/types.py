@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Iterable
+from dataclasses import dataclass
 from importlib import resources
 from typing import Any
 
@@ -36,6 +37,16 @@ def own_msg_text(name: str) -> str:
     return (resources.files(__package__) / "msg" / f"{name}.msg").read_text("utf-8")
 
 
+@dataclass(frozen=True)
+class _Spec:
+    """How to build one type: its class, every field's zero value, and how a given value
+    is coerced (None as it is, ``list``, or a numpy dtype for a numeric sequence)."""
+
+    cls: Any
+    zeros: dict[str, Any]
+    coerce: dict[str, Any]
+
+
 class Types:
     """One distribution's ROS 2 types with ours registered; see the module docstring."""
 
@@ -54,66 +65,63 @@ class Types:
         for name in OWN_TYPES:
             own.update(get_types_from_msg(own_msg_text(name), f"{OWN_PACKAGE}/msg/{name}"))
         self.store.register(own)
-        self._fields: dict[str, list[tuple[str, Any]]] = {}
+        self._specs: dict[str, _Spec] = {}
 
     # -- building -------------------------------------------------------------------------
 
     def make(self, typename: str, **given: Any) -> Any:
         """A ``typename`` message from ``given`` fields, every other field zero/empty.
-        Numeric sequences may be given as any sequence (they become numpy arrays)."""
-        fields = self._fielddefs(typename)
-        names = {n for n, _ in fields}
-        unknown = set(given) - names
+        Numeric sequences may be given as any sequence (they become numpy arrays). The
+        zero values are shared between messages: treat built messages as read-only."""
+        spec = self._specs.get(typename) or self._spec(typename)
+        unknown = given.keys() - spec.coerce.keys()
         if unknown:
             raise TypeError(f"{typename} has no field {', '.join(sorted(unknown))}; its "
-                            f"fields: {', '.join(n for n, _ in fields)}")
-        values = {}
-        for name, desc in fields:
-            values[name] = (self._coerce(desc, given[name]) if name in given
-                            else self._zero(desc))
-        return self.store.types[typename](**values)
+                            f"fields: {', '.join(spec.coerce)}")
+        values = dict(spec.zeros)
+        for name, value in given.items():
+            how = spec.coerce[name]
+            values[name] = (value if how is None else list(value) if how is list
+                             else np.asarray(value, dtype=how))
+        return spec.cls(**values)
+
+    def cls(self, typename: str) -> Any:
+        """The message class of ``typename`` (every field must then be given)."""
+        return self.store.types[typename]
 
     def constant(self, typename: str, name: str) -> Any:
         """The value of constant ``name`` of ``typename`` (e.g. ``Marker.SPHERE_LIST``)."""
         return getattr(self.store.types[typename], name)
 
-    def _fielddefs(self, typename: str) -> list[tuple[str, Any]]:
-        fields = self._fields.get(typename)
-        if fields is None:
-            if typename not in self.store.fielddefs:
-                raise KeyError(f"unknown message type {typename!r} in the {self.distro} store")
-            fields = self._fields[typename] = list(self.store.fielddefs[typename][1])
-        return fields
-
-    def _zero(self, desc: Any) -> Any:
+    def _spec(self, typename: str) -> _Spec:
         from rosbags.interfaces import Nodetype
 
-        kind, detail = desc
-        if kind == Nodetype.BASE:
-            base = detail[0]
-            return "" if base in _STRINGS else _DTYPES[base](0).item()
-        if kind == Nodetype.NAME:
-            return self.make(detail)
-        sub, length = detail
-        if kind == Nodetype.ARRAY:
-            if sub[0] == Nodetype.BASE and sub[1][0] in _DTYPES:
-                return np.zeros(length, dtype=_DTYPES[sub[1][0]])
-            return [self._zero(sub) for _ in range(length)]
-        if sub[0] == Nodetype.BASE and sub[1][0] in _DTYPES:
-            return np.zeros(0, dtype=_DTYPES[sub[1][0]])
-        return []
-
-    @staticmethod
-    def _coerce(desc: Any, value: Any) -> Any:
-        from rosbags.interfaces import Nodetype
-
-        kind, detail = desc
-        if kind in (Nodetype.ARRAY, Nodetype.SEQUENCE):
-            sub = detail[0]
-            if sub[0] == Nodetype.BASE and sub[1][0] in _DTYPES:
-                return np.asarray(value, dtype=_DTYPES[sub[1][0]])
-            return list(value)
-        return value
+        if typename not in self.store.fielddefs:
+            raise KeyError(f"unknown message type {typename!r} in the {self.distro} store")
+        zeros: dict[str, Any] = {}
+        coerce: dict[str, Any] = {}
+        for name, (kind, detail) in self.store.fielddefs[typename][1]:
+            how: Any = None
+            if kind == Nodetype.BASE:
+                base = detail[0]
+                zero: Any = "" if base in _STRINGS else _DTYPES[base](0).item()
+            elif kind == Nodetype.NAME:
+                zero = self.make(detail)
+            else:
+                (sub_kind, sub), length = detail
+                numeric = sub_kind == Nodetype.BASE and sub[0] in _DTYPES
+                how = _DTYPES[sub[0]] if numeric else list
+                if numeric:
+                    zero = np.zeros(length if kind == Nodetype.ARRAY else 0, dtype=how)
+                elif kind == Nodetype.ARRAY:
+                    one = self.make(sub) if sub_kind == Nodetype.NAME else (
+                        "" if sub[0] in _STRINGS else _DTYPES[sub[0]](0).item())
+                    zero = [one] * length
+                else:
+                    zero = []
+            zeros[name], coerce[name] = zero, how
+        spec = self._specs[typename] = _Spec(self.store.types[typename], zeros, coerce)
+        return spec
 
     # -- wire ---------------------------------------------------------------------------
 

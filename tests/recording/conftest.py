@@ -72,9 +72,12 @@ def synthetic_run(n: int, tick: float = 0.025) -> list:
     return out
 
 
-def expected_counts(records: list, geometry: HeadGeometry | None = GEOMETRY) -> Counter:
-    """The messages per topic the encoder makes of ``records`` (its contract)."""
+def expected_counts(records: list, geometry: HeadGeometry | None = GEOMETRY,
+                    marker_period_s: float = 0.1) -> Counter:
+    """The messages per topic the encoder makes of ``records`` (its contract: markers at
+    most every ``marker_period_s`` of points samples, and at each scene)."""
     c: Counter = Counter()
+    next_markers = -float("inf")
     for r in records:
         kind = type(r).__name__
         if kind == "JointSample":
@@ -82,7 +85,9 @@ def expected_counts(records: list, geometry: HeadGeometry | None = GEOMETRY) -> 
             c["/tf"] += geometry is not None
         elif kind == "PointsSample":
             c["/attention/points"] += 1
-            c["/attention/markers"] += geometry is not None
+            if r.t >= next_markers:
+                next_markers = r.t + marker_period_s
+                c["/attention/markers"] += geometry is not None
         elif kind == "Scene":
             c["/attention/markers"] += geometry is not None
         elif kind == "Event":

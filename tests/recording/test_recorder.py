@@ -53,7 +53,7 @@ def test_every_topic_and_count_read_back_by_mcap(tmp_path):
     ap = decoded["/attention/points"]
     assert [m.t for m in ap] == [p.t for p in points]
     assert all(list(m.ids) == list(IDS) for m in ap)
-    np.testing.assert_array_equal([[(q.x, q.y, q.z) for q in m.positions] for m in ap],
+    np.testing.assert_array_equal([np.reshape(m.positions, (-1, 3)) for m in ap],
                                   [p.xyz for p in points])
     kinds = Counter(m.kind for m in decoded["/attention/events"])
     assert kinds == Counter({4: 8, 2: 7, 0: 1, 6: 1})   # fixation, attend, added, fault
@@ -254,7 +254,7 @@ def test_cdr_bytes_match_an_independent_serializer(tmp_path):
     w.write_message("/p", ap, {"header": {"stamp": {"sec": 0, "nanosec": 0},
                                           "frame_id": "robot"},
                                "t": points.t, "ids": list(points.ids),
-                               "positions": [{"x": x, "y": y, "z": z} for x, y, z in points.xyz],
+                               "positions": [float(v) for v in points.xyz.ravel()],
                                "unattended": list(points.unattended),
                                "in_fovea": [bool(v) for v in points.in_fovea],
                                "targets": list(points.targets)})

@@ -6,7 +6,7 @@ import io
 
 import pytest
 
-from recording import messages as m
+from recording.markers import marker_array, static_markers
 from recording.records import Event, PointsSample, RunInfo, SceneItem
 from recording.types import Types, types
 
@@ -53,7 +53,8 @@ def test_the_markers_build_on_other_distributions(distro):
     records = synthetic_run(3)
     points = next(r for r in records if isinstance(r, PointsSample))
     scene = records[1]
-    msg = m.marker_array(ty, 5, GEOMETRY, points=points, scene=scene)
+    msg = marker_array(ty, 5, GEOMETRY, points=points,
+                       static=static_markers(ty, GEOMETRY, scene))
     data = ty.serialize(msg)
     buf = io.BytesIO()
     w = Ros2Writer(buf)
