@@ -55,7 +55,7 @@ def state_word(j: Any) -> str:
 
 
 def table_rows(health: Any) -> list[tuple[str, ...]]:
-    rows = [HEADER]
+    rows: list[tuple[str, ...]] = [HEADER]
     for j in health.joints:
         lo, hi = j.limits
         rows.append((j.name, f"{j.position:+.3f}", f"{math.degrees(j.position):+.1f}",

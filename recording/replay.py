@@ -15,6 +15,7 @@ replay is the joints' (:func:`joint_summary`).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -55,7 +56,8 @@ def replay(rec: Recording, *, record_timeline: bool = False) -> Replay:
     return _attention(rec, start, end, notes, record_timeline)
 
 
-def _attention(rec: Recording, start: dict, end: dict | None, notes: list[str],
+def _attention(rec: Recording, start: Mapping[str, Any], end: Mapping[str, Any] | None,
+               notes: list[str],
                record_timeline: bool) -> Replay:
     from attention.kinematics import HeadModel
     from attention.metrics import Metrics

@@ -100,7 +100,9 @@ class Types:
             raise KeyError(f"unknown message type {typename!r} in the {self.distro} store")
         zeros: dict[str, Any] = {}
         coerce: dict[str, Any] = {}
-        for name, (kind, detail) in self.store.fielddefs[typename][1]:
+        # rosbags' field descriptions are nested tuples whose shape depends on the kind.
+        fields: Any = self.store.fielddefs[typename][1]
+        for name, (kind, detail) in fields:
             how: Any = None
             if kind == Nodetype.BASE:
                 base = detail[0]
