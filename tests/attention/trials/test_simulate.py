@@ -108,7 +108,11 @@ def test_cli_policy_choices_come_from_the_registry():
     sub = next(a for a in parser._actions if a.dest == "command")
     sim = sub.choices["simulate"]
     (policy,) = [a for a in sim._actions if a.dest == "policy"]
-    assert list(policy.choices) == policy_names()
+    for name in policy_names():     # one policy, or several separated by commas
+        assert name in policy.help
+        assert parser.parse_args(["simulate", "x.toml", "--policy", name]).policy == [name]
+    both = parser.parse_args(["simulate", "x.toml", "--policy", "paper,coverage"])
+    assert both.policy == ["paper", "coverage"]
     with pytest.raises(SystemExit) as info:
         parser.parse_args(["simulate", "x.toml", "--policy", "nope"])
     assert info.value.code == 2
