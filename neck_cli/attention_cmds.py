@@ -19,7 +19,8 @@ import math
 import sys
 from typing import Any
 
-from neck_cli.capture import Capture, add_capture_options, check_capture, missing_extra
+from neck_cli.capture import Capture, add_capture_options, check_capture
+from neck_cli.common import scenario_arg
 from neck_cli.exits import EXIT_OK, EXIT_USAGE
 
 
@@ -32,7 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Run a scenario (TOML) through the whole stack - graph, clients, attention "
                     "server, Neck, emulated servos - on a simulated clock, and report the "
                     "paper's metrics.")
-    p.add_argument("scenario", metavar="SCENARIO",
+    p.add_argument("scenario", metavar="SCENARIO", type=scenario_arg,
                    help="scenario file, or a bundled scene: exp1, exp2_one_table, "
                         "exp2_two_tables, exp2_three_tables")
     p.add_argument("--policy", type=policies_arg, default=["paper"], metavar="NAME[,NAME...]",
@@ -45,8 +46,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true",
                    help="print one JSON object (one a line for several policies)")
     p.add_argument("--plot", metavar="DIR",
-                   help="draw the demo's figures of this scene and these policies into DIR "
-                        "(needs matplotlib: neck[plot])")
+                   help="draw the demo's figures of this scene and these policies into DIR")
     add_capture_options(p, view=True, speed=True)
     p.set_defaults(func=run_simulate, _parser=p)
 
@@ -87,7 +87,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     if problem is None and len(args.policy) > 1 and (args.record or args.view):
         problem = "--record and --view follow one trial: give one --policy"
     if problem is None and args.plot is not None:
-        problem = _check_plot_dir(args.plot) or missing_extra("matplotlib", "plot")
+        problem = check_plot_dir(args.plot)
         problem = problem and f"--plot: {problem}"
     if problem:
         print(f"neck simulate: {problem}", file=sys.stderr)
@@ -126,7 +126,8 @@ def run_simulate(args: argparse.Namespace) -> int:
     return code
 
 
-def _check_plot_dir(path: str) -> str | None:
+def check_plot_dir(path: str) -> str | None:
+    """What is wrong with ``--plot DIR`` (a file in the way, no parent directory), or None."""
     from pathlib import Path
 
     p = Path(path)

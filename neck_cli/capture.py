@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from neck_cli.exits import EXIT_FAIL, EXIT_OK
+from neck_cli.signals import finish as finish_despite_signals
 
 RECORD_EXTRA = "record"
 VIEW_EXTRA = "viz"
@@ -93,6 +94,7 @@ class Capture:
         self.simulated = simulated
         self.recorder: Any = None
         self.view: Any = None
+        self.finished = False
         record, view = getattr(args, "record", None), getattr(args, "view", None)
         if record is not None:
             from recording.recorder import Recorder
@@ -145,15 +147,19 @@ class Capture:
 
     def finish(self, now: float, end: dict[str, Any], *, wait_view: bool = True) -> int:
         """Write END, close the recorder and the view; EXIT_FAIL if the recording failed
-        or lost records. A web view keeps serving until Ctrl-C when ``wait_view``."""
+        or lost records. A web view keeps serving until Ctrl-C when ``wait_view``. Once only: a
+        second call does nothing."""
         from recording.records import RunInfo
 
+        if self.finished:
+            return EXIT_OK
+        self.finished = True
         code = EXIT_OK
         if self.recorder is not None:
             # What the queue dropped so far goes into END; the total is reported below.
             self.recorder.record(RunInfo(now, "end", {**end, "recording": {
                 "dropped": self.recorder.dropped}}))
-            stats = self.recorder.close()
+            stats = finish_despite_signals(self.recorder.close)
             if stats.error is not None:
                 _err(self.command, f"the recording stopped early: {stats.error}; "
                                    f"{stats.path} holds what was written before it")
@@ -167,7 +173,7 @@ class Capture:
                                    f"{stats.path}")
         if self.view is not None:
             self.view.put(RunInfo(now, "end", end))
-            vstats = self.view.close()
+            vstats = finish_despite_signals(self.view.close)
             if vstats.error is not None:
                 _err(self.command, f"the live view stopped: {vstats.error}")
             elif vstats.dropped_total:

@@ -17,7 +17,7 @@ import signal
 import sys
 import threading
 
-from neck_cli.common import number_arg
+from neck_cli.common import number_arg, scenario_arg
 from neck_cli.exits import EXIT_FAIL, EXIT_OK, EXIT_USAGE
 
 _seconds = number_arg(float, lambda v: v > 0, "{value} must be > 0 s",
@@ -47,7 +47,7 @@ def register(subparsers) -> None:
         description="Hold a replica of the graph, optionally seeded with the nodes and edges "
                     "of a scenario or of a kg graph file. Prints the endpoint on the first "
                     "line, serves until SIGINT or SIGTERM.")
-    serve.add_argument("scenario", nargs="?", metavar="SCENARIO",
+    serve.add_argument("scenario", nargs="?", metavar="SCENARIO", type=scenario_arg,
                        help="a kg graph file (kg.save_graph's: top-level keys only schema, "
                             "nodes, edges; read by kg.load_graph), or else a scenario file or "
                             "bundled scene (as for `neck simulate`, validated as simulate "
@@ -90,12 +90,12 @@ def _seed(name: str):
     """
     import kg
     from attention.trials.scenario_file import ScenarioError, load_scenario, scenario_path
-    from neck_driver.files import TOMLDecodeError, parse_toml
+    from kg.files import read_toml
 
     path = scenario_path(name)
     try:
-        data = parse_toml(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, TOMLDecodeError):
+        data = read_toml(path)
+    except (OSError, kg.GraphError):
         data = None  # load_scenario says what is wrong with the file
     if isinstance(data, dict) and set(data) <= _GRAPH_FILE_KEYS:
         try:
@@ -167,7 +167,14 @@ def run_serve(args) -> int:
         print(f"serving graph {args.name!r} (replica {graph.replica_id}, {len(graph.nodes())} nodes, "
               f"{len(graph.edges())} edges) on {', '.join(graph.endpoints)}; Ctrl-C or SIGTERM stops",
               file=sys.stderr, flush=True)
-        stop.wait()
+        from kg.replicated import ReplicaFailed
+
+        while not stop.wait(1.0):
+            try:
+                graph.check_health()  # a replica that stopped merging would serve stale state
+            except ReplicaFailed as exc:
+                print(f"neck kg serve: {exc}", file=sys.stderr)
+                return EXIT_FAIL
     finally:
         graph.close()
         for sig, handler in previous.items():
@@ -187,6 +194,11 @@ def run_dump(args) -> int:
         if not graph.peers():
             print(f"neck kg dump: no replica of graph {args.name!r} answered at {args.connect} "
                   f"within {args.timeout} s", file=sys.stderr)
+            return EXIT_FAIL
+        if graph.stats["rejected"]:  # what was printed would not be what the peers hold
+            print(f"neck kg dump: the peers of graph {args.name!r} at {args.connect} sent "
+                  f"{graph.stats['rejected']} malformed message(s), dropped; no dump",
+                  file=sys.stderr)
             return EXIT_FAIL
         data = graph.to_dict()
     finally:

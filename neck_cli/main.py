@@ -13,6 +13,8 @@ import select
 import sys
 
 from neck_cli.exits import EXIT_BROKEN_PIPE, EXIT_FAIL, EXIT_USAGE, guard
+from neck_cli.hints import cli_hints
+from neck_cli.signals import interrupt_name, raising
 
 # Each module defines register(subparsers) which adds its subcommand(s) and sets
 # ``func`` (a callable taking the parsed args and returning an exit code).
@@ -25,18 +27,51 @@ COMMAND_MODULES = [
     "kg_cmds",
     "run_cmds",
     "replay_cmds",
+    "servo_cmds",
+    "port_cmds",
 ]
+
+
+# `neck --help` lists the commands in the order a user meets them: the demo and the
+# emulated head first, then a real head from finding it to running on it, then the tools.
+HELP_ORDER = ["demo", "simulate", "emulate", "scan", "calibrate", "doctor", "look", "monitor",
+              "run", "replay", "view", "kg", "config", "find-port", "udev", "reg", "torque",
+              "reboot", "factory-reset"]
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """Each command's help on its own line (wide enough for `factory-reset`)."""
+
+    def __init__(self, prog: str):
+        super().__init__(prog, max_help_position=24, width=100)
+        # argparse measures the commands' column without their indent: room for the
+        # longest command name ("    factory-reset  ") from the start.
+        self._action_max_length = 19
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="neck",
+        prog="neck", formatter_class=_HelpFormatter,
         description="Dynamixel pan-tilt neck: driver, emulator, attention system, calibration.",
     )
+    parser.add_argument("--version", action="version", version=f"neck {_version()}",
+                        help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(f"neck_cli.{name}").register(sub)
+    rank = {name: k for k, name in enumerate(HELP_ORDER)}
+    sub._choices_actions.sort(key=lambda a: rank.get(a.dest, len(rank)))
     return parser
+
+
+def _version() -> str:
+    """The installed distribution's version (pyproject.toml's)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("neck")
+    except PackageNotFoundError:
+        return "(not installed)"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -66,9 +101,16 @@ def _main(argv: list[str] | None) -> int:
 
     def report(exc: BaseException, code: int) -> None:
         print(f"neck {args.command}: {exc}", file=sys.stderr)
+        for line in (*getattr(exc, "__notes__", ()), *cli_hints(exc, args)):
+            print(f"neck {args.command}: {line}", file=sys.stderr)
 
-    return guard(lambda: int(args.func(args) or 0), report,
-                 lambda: print("interrupted", file=sys.stderr))
+    def interrupted(exc: BaseException) -> None:
+        print(f"neck {args.command}: interrupted by {interrupt_name(exc)}", file=sys.stderr)
+        for line in getattr(exc, "__notes__", ()):
+            print(f"neck {args.command}: {line}", file=sys.stderr)
+
+    with raising():
+        return guard(lambda: int(args.func(args) or 0), report, interrupted)
 
 
 def _command_parser(parser: argparse.ArgumentParser,

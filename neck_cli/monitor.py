@@ -7,7 +7,7 @@ lies outside them (a pan turned by hand past its limit) or reports a hardware al
 terminal the table is redrawn in place about 10 times a second; otherwise (a pipe, a file)
 plain lines as before, the state word saying ``OUTSIDE LIMITS`` where it applies; ``--json``
 one object a line. ``--record PATH`` records every reading (``/joint_states``, ``/tf``,
-``/diagnostics``). Ctrl-C ends it with 130. Monitoring never writes to a servo.
+``/diagnostics``). Ctrl-C ends it with 130 (a signal: 128 + it). Monitoring never writes to a servo.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import math
 import sys
 from typing import Any
 
-from neck_cli.exits import EXIT_INTERRUPTED, EXIT_OK
+from neck_cli.exits import EXIT_OK
 
 PERIOD_S = 0.1
 HEADER = ("joint", "present rad", "deg", "goal rad", "deg", "vel rad/s", "load %", "temp C",
@@ -146,8 +146,6 @@ def run_monitor(args: argparse.Namespace, neck: Any, url: str) -> int:
             if args.once:
                 return EXIT_OK
             neck.clock.sleep(PERIOD_S)
-    except KeyboardInterrupt:
-        return EXIT_INTERRUPTED
-    finally:
+    finally:    # Ctrl-C, SIGTERM, SIGHUP: the guard exits 128 + the signal
         if capture is not None:
             capture.finish(neck.clock.now(), {"readings": readings}, wait_view=False)

@@ -68,7 +68,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from recording.replay import ReplayError, replay
 
     if args.plot is not None:
-        problem = missing_extra("matplotlib", "plot")
+        from neck_cli.attention_cmds import check_plot_dir
+
+        problem = check_plot_dir(args.plot)
         if problem:
             _err("replay", f"--plot: {problem}")
             return EXIT_USAGE
@@ -79,6 +81,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
         result = replay(rec, record_timeline=args.plot is not None)
     except ReplayError as exc:
         _err("replay", str(exc))
+        return EXIT_USAGE
+    if args.plot is not None and result.report is None:
+        _err("replay", "--plot: a recording without attention points (neck monitor's) has "
+                       "no figures")
         return EXIT_USAGE
     for note in result.notes:
         _err("replay", note)
@@ -92,9 +98,6 @@ def cmd_replay(args: argparse.Namespace) -> int:
     else:
         print(format_joints(s), flush=True)
     if args.plot is not None:
-        if result.report is None:
-            _err("replay", "--plot: a recording without attention points has no figures")
-            return EXIT_USAGE
         _plot(rec, result, args.plot)
     return EXIT_OK
 

@@ -5,10 +5,10 @@
              [--kg-name NAME [--kg-listen EP]... [--kg-connect EP]... [--kg-scouting]
                              [--kg-allow-remote] [--kg-config FILE]]
 
-Ctrl-C or SIGTERM stop it at its next tick and bring the head to rest, a clean end (exit
-0); bad input is exit 2 before anything moves (``docs/design.md``, Command line: neck run).
-``--record`` and ``--view`` record the run and show it live (:mod:`neck_cli.capture`); they
-never slow the loop.
+Ctrl-C, SIGTERM or SIGHUP stop it at its next tick and bring the head to rest, then it
+exits 128 + the signal; bad input is exit 2 before anything moves (``docs/design.md``,
+Command line: neck run). ``--record`` and ``--view`` record the run and show it live
+(:mod:`neck_cli.capture`); they never slow the loop, and a recording is closed on every path.
 """
 
 from __future__ import annotations
@@ -18,11 +18,12 @@ import json
 import logging
 import math
 import shutil
-import signal
 import sys
 import threading
 
+from neck_cli.common import scenario_arg
 from neck_cli.exits import EXIT_FAIL, EXIT_OK, EXIT_USAGE, guard
+from neck_cli.signals import calling, signal_name
 
 PLAIN_EVERY_S = 10.0     # status lines when stderr is not a terminal
 REFRESH_S = 0.2          # the live status line
@@ -38,7 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "`neck emulate` prints, or fake://demo: its events fire at their "
                     "wall-clock times and the attention system drives the neck. Ctrl-C "
                     "stops it; the head goes to rest and the summary is printed.")
-    p.add_argument("scenario", metavar="SCENARIO",
+    p.add_argument("scenario", metavar="SCENARIO", type=scenario_arg,
                    help="scenario file, or a bundled scene (as for `neck simulate`)")
     add_port_option(p)
     p.add_argument("--config", metavar="FILE",
@@ -55,7 +56,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     kg = p.add_argument_group(
         "shared graph (Zenoh)",
         "run on a replicated graph that planners in other processes write "
-        "(needs the zenoh extra: pip install 'neck[zenoh]')")
+        "(needs the zenoh extra: pip install -e '.[zenoh]' from the checkout)")
     kg.add_argument("--kg-name", metavar="NAME",
                     help="join the replicated graph NAME (its Zenoh key prefix) instead of "
                          "using an in-process graph; the scenario seeds it only if it is empty")
@@ -287,8 +288,7 @@ def _graph(args, scenario, shared):
 
 
 def _run(args, scenario, cfg, neck, duration: float, graph, kg_info) -> int:
-    from attention.system import AttentionSystem
-    from neck_cli.attention_cmds import summary_reporters
+    from neck_cli.capture import serve_until_interrupted
 
     console = _Console(sys.stderr)
     handler = _LogHandler(console)
@@ -298,42 +298,64 @@ def _run(args, scenario, cfg, neck, duration: float, graph, kg_info) -> int:
         if lg.getEffectiveLevel() > logging.WARNING:
             lg.setLevel(logging.WARNING)
     stop = threading.Event()
-    caught: list[str] = []
+    caught: list[int] = []
 
-    def on_signal(signum, frame):
-        caught.append(signal.Signals(signum).name)
+    def on_signal(signum: int) -> None:
+        caught.append(signum)
         stop.set()
 
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    capture, listeners, hooks, policy = _capture(args, scenario, cfg, neck, duration, graph)
-    started = False
-    try:
-        # The scenario's own content defines the bound, on a shared graph too.
-        system = AttentionSystem(graph, neck, cfg, policy, neck.clock, scenario=scenario,
-                                 reporters=summary_reporters(), listeners=listeners,
-                                 hooks=hooks)
+    with calling(on_signal):
+        capture = _capture(args, scenario, cfg, neck, duration)
         try:
-            system.start(duration)
-        except Exception as exc:
-            console.end()
-            _err(f"the run could not start: {exc}")
-            return EXIT_FAIL
-        started = True
-        while not stop.is_set() and not system.wait(REFRESH_S):
-            st = system.status()
-            console.status("neck run: " + status_text(st, duration), st.time_s)
+            code = _attend(args, scenario, cfg, neck, duration, graph, kg_info, console,
+                           stop, caught, capture)
+        except BaseException:
+            if capture is not None:     # what it wrote stays readable
+                capture.finish(neck.clock.now(), {}, wait_view=False)
+            raise
+        finally:
+            for lg in loggers:
+                lg.removeHandler(handler)
+    # Outside the callback: here Ctrl-C ends the web view's serving (a stopped run does not).
+    if capture is not None and capture.view is not None and capture.view.address \
+            and not caught:
+        serve_until_interrupted("run", capture.view.address)
+    return code
+
+
+def _attend(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
+            caught: list[int], capture) -> int:
+    from attention.kinematics import HeadModel
+    from attention.policies import make_policy
+    from attention.system import AttentionSystem
+    from neck_cli.attention_cmds import end_data, summary_reporters
+
+    policy = make_policy(args.policy)    # an object: END keeps a planning policy's plan
+    listeners, hooks = [], []
+    if capture is not None:
+        listeners.append(capture.attention_feed(HeadModel.from_config(cfg)))
+        hooks.append(capture.scene_watch(graph, scenario.robot))
+
+    # The scenario's own content defines the bound, on a shared graph too.
+    system = AttentionSystem(graph, neck, cfg, policy, neck.clock, scenario=scenario,
+                             reporters=summary_reporters(), listeners=listeners, hooks=hooks)
+    try:
+        system.start(duration)
+    except Exception as exc:
         console.end()
-        if caught:
-            console.message(f"neck run: {caught[0]}: stopping, bringing the head to rest")
-        summary = system.stop(reason=caught[0] if caught else "stop")
-        assert summary is not None  # the run started above
-    finally:
-        for sig, h in previous.items():
-            signal.signal(sig, h)
-        for lg in loggers:
-            lg.removeHandler(handler)
-        if capture is not None and not started:   # what it wrote stays readable
+        _err(f"the run could not start: {exc}")
+        if capture is not None:
             capture.finish(neck.clock.now(), {}, wait_view=False)
+        return EXIT_FAIL
+    while not stop.is_set() and not system.wait(REFRESH_S):
+        st = system.status()
+        console.status("neck run: " + status_text(st, duration), st.time_s)
+    console.end()
+    reason = signal_name(caught[0]) if caught else "stop"
+    if caught:
+        console.message(f"neck run: {reason}: stopping, bringing the head to rest")
+    summary = system.stop(reason=reason)
+    assert summary is not None  # the run started above
     if kg_info is not None:
         summary = {**summary, "kg": {**kg_info, "peers": graph.peers()}}
     if args.json:
@@ -342,23 +364,23 @@ def _run(args, scenario, cfg, neck, duration: float, graph, kg_info) -> int:
         print(format_run(summary, args.port), flush=True)
     code = EXIT_OK
     if capture is not None:
-        from neck_cli.attention_cmds import end_data
-
         t0, t_end = system.times
         code = capture.finish(t_end if t_end is not None else neck.clock.now(),
-                              end_data(t0, t_end, summary, policy))
+                              end_data(t0, t_end, summary, policy), wait_view=False)
     # The error itself went to stderr as it happened (the log) and is in the summary.
-    return EXIT_FAIL if system.error is not None else code
+    if system.error is not None:
+        return EXIT_FAIL
+    if caught:
+        _err(f"interrupted by {reason}: the head was brought to rest")
+        return 128 + caught[0]
+    return code
 
 
-def _capture(args, scenario, cfg, neck, duration: float, graph):
-    """The recorder and view of the run if asked: (capture, listeners, hooks, policy)."""
-    from attention.policies import make_policy
-
-    policy = make_policy(args.policy)    # an object: END keeps a planning policy's plan
+def _capture(args, scenario, cfg, neck, duration: float):
+    """The recorder and live view of the run (a :class:`neck_cli.capture.Capture`), or None
+    when neither is asked for."""
     if not (args.record or args.view):
-        return None, [], [], policy
-    from attention.kinematics import HeadModel
+        return None
     from attention.trials.experiments import scene_picture
     from neck_cli.attention_cmds import start_data
     from neck_cli.capture import Capture
@@ -367,5 +389,4 @@ def _capture(args, scenario, cfg, neck, duration: float, graph):
                       now=neck.clock.now(),
                       start=start_data(scenario, args.policy, 0, 1.0, 0.025, 0.05, duration,
                                        picture=scene_picture(scenario)))
-    return (capture, [capture.attention_feed(HeadModel.from_config(cfg))],
-            [capture.scene_watch(graph, scenario.robot)], policy)
+    return capture

@@ -54,6 +54,7 @@ class Pipe:
         self._queue: queue.Queue[Any] = queue.Queue(maxsize)
         self._failed = threading.Event()
         self._closed = False
+        self._stop_sent = False
         self._lock = threading.Lock()    # the drop counter: producers and the consumer
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
@@ -82,19 +83,19 @@ class Pipe:
     def close(self, timeout: float | None = None) -> PipeStats:
         """Let the consumer drain what is queued, finish, and stop; returns the stats.
         With a ``timeout`` that runs out, what is still queued is counted as dropped."""
-        if not self._closed:
-            self._closed = True
-            while True:
-                try:
-                    self._queue.put(_STOP, timeout=0.1)
+        # Safe to call again after an interruption (a second Ctrl-C): it goes on waiting.
+        self._closed = True
+        while not self._stop_sent:
+            try:
+                self._queue.put(_STOP, timeout=0.1)
+                self._stop_sent = True
+            except queue.Full:
+                if self._failed.is_set() or not self._thread.is_alive():
                     break
-                except queue.Full:
-                    if self._failed.is_set() or not self._thread.is_alive():
-                        break
-            self._thread.join(timeout)
-            if self._thread.is_alive():
-                self._failed.set()
-                self._thread.join(1.0)
+        self._thread.join(timeout)
+        if self._thread.is_alive():
+            self._failed.set()
+            self._thread.join(1.0)
         self._drain_dropped()
         return self.stats
 

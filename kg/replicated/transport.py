@@ -1,19 +1,17 @@
-"""The Zenoh side of the replicated graph: configuration, key expressions, messages.
+"""The Zenoh side of the replicated graph: the session, key expressions, raw payloads.
 
-Owns the Zenoh session of one replica and the only ``import zenoh`` in ``kg``. It
-moves opaque payloads (:mod:`kg.replicated.codec` makes them) and reports what
-arrives to a *sink* (:class:`kg.replicated.sync.Replicator`); it does not interpret
-them, merge, or keep any graph state.
-
-Key expressions, under the graph name ``NAME`` (default ``neck``)::
+The only ``import zenoh`` in ``kg``. It moves opaque payloads (:mod:`kg.replicated.codec`
+makes them) and reports what arrives to a *sink* (:class:`kg.replicated.sync.Replicator`),
+without interpreting them or keeping any graph state. Key expressions, under the graph
+name ``NAME`` (default ``neck``)::
 
     NAME/kg/ops/<replica>      put: a batch of deltas (one per local change or transaction)
     NAME/kg/state/<replica>    queryable: "?digest" -> bucket digests,
                                "?buckets=1,7,..." -> those buckets' elements, "" -> all
     NAME/kg/alive/<replica>    liveliness token: a peer appearing (join, partition healed)
 
-Configuration and who may write: see :mod:`kg.replicated.config`; :func:`build_config`
-turns the arguments into a ``zenoh.Config``.
+:func:`build_config` turns a replica's arguments into a ``zenoh.Config`` (defaults and
+access control: :mod:`kg.replicated.config`).
 """
 
 from __future__ import annotations
@@ -21,6 +19,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import re
 import socket
 import threading
 from collections.abc import Iterable
@@ -31,6 +30,7 @@ import zenoh
 
 from ..errors import InvalidValue
 from .config import DEFAULT_ENDPOINT, check_name, free_endpoint, is_loopback
+from .throttle import LogThrottle
 
 __all__ = ["ZenohTransport", "Sink", "build_config"]
 
@@ -39,7 +39,7 @@ logger = logging.getLogger("kg.replicated")
 class Sink(Protocol):
     """What the transport reports to (called on Zenoh's threads: keep them short)."""
 
-    def on_message(self, payload: bytes) -> None: ...
+    def on_message(self, payload: bytes, origin: str) -> None: ...
     def on_peer(self, replica: str, alive: bool) -> None: ...
     def digest_reply(self) -> bytes: ...
     def state_reply(self, buckets: list[int] | None) -> bytes: ...
@@ -81,12 +81,12 @@ def build_config(*, listen: Iterable[str] | str | None = None, connect: Iterable
         try:
             conf = zenoh.Config.from_file(str(path))
         except zenoh.ZError as exc:
-            raise InvalidValue(f"{path}: {exc}", where="zenoh_config") from None
+            raise InvalidValue(f"{path}: {zenoh_cause(exc)}", where="zenoh_config") from None
     else:
         conf = zenoh.Config()
         for key, value in (zenoh_config or {}).items():
             _insert(conf, key, value)
-    user_listen = json.loads(conf.get_json("listen/endpoints"))
+    user_listen = _for_mode(_given(conf, "listen/endpoints"), mode)
     zero_config = listen is None and connect is None and zenoh_config is None
     _insert(conf, "mode", mode)
     if listen is not None:
@@ -115,7 +115,7 @@ def build_config(*, listen: Iterable[str] | str | None = None, connect: Iterable
         _insert(conf, "connect/endpoints", _endpoints(connect, "connect"))
         expect_peers = bool(connect)
     else:
-        expect_peers = bool(json.loads(conf.get_json("connect/endpoints")))
+        expect_peers = bool(_for_mode(json.loads(conf.get_json("connect/endpoints")), mode))
     if json.loads(conf.get_json("scouting/delay")) is None:
         # Zenoh's open() would wait up to 500 ms for peers it connects to in the
         # background; the replicator waits for its peers itself (join_timeout).
@@ -132,6 +132,19 @@ def build_config(*, listen: Iterable[str] | str | None = None, connect: Iterable
     _deny_remote_admin(conf)
     own = [e for e in listening if e != DEFAULT_ENDPOINT] + [e for e in listening if e == DEFAULT_ENDPOINT]
     return conf, own, expect_peers
+
+
+def _given(conf: zenoh.Config, key: str) -> Any:
+    """The value of ``key`` in ``conf``, or None where it is Zenoh's own default (for
+    ``listen/endpoints`` a per-mode map that would listen on every interface)."""
+    value = json.loads(conf.get_json(key))
+    return None if value == json.loads(zenoh.Config().get_json(key)) else value
+
+
+def _for_mode(endpoints: Any, mode: str) -> Any:
+    """A config's ``listen`` or ``connect`` endpoints for ``mode``: Zenoh takes a list, or a
+    map from mode (router, peer, client; its parser refuses any other key) to a list."""
+    return endpoints.get(mode) if isinstance(endpoints, dict) else endpoints
 
 
 ADMIN_RULE = "kg-no-remote-admin"
@@ -182,11 +195,37 @@ def _someone_listens(endpoint: str) -> bool:
         return False
 
 
+_RUST_AT = re.compile(r"\s+at \S+\.rs:\d+\.?")
+
+
+def zenoh_cause(exc: BaseException) -> str:
+    """A Zenoh error as one line: without the Rust source locations (build paths) its
+    messages carry, whitespace collapsed."""
+    return " ".join(_RUST_AT.sub("", str(exc)).split()) or type(exc).__name__
+
+
 def _insert(conf: zenoh.Config, key: str, value: Any) -> None:
     try:
         conf.insert_json5(key, json.dumps(value))
     except zenoh.ZError as exc:
-        raise InvalidValue(f"Zenoh config {key}: {exc}", where="zenoh_config") from None
+        raise InvalidValue(f"Zenoh config {key}: {zenoh_cause(exc)}",
+                           where="zenoh_config") from None
+
+
+def _origin(key_expr: Any) -> str:
+    """The replica id a key expression ends with (what the sender says it is)."""
+    return str(key_expr).rsplit("/", 1)[-1]
+
+
+def _buckets(params: Any) -> list[int] | None:
+    """The buckets a state query asks for (None: everything)."""
+    text = params.get("buckets")
+    if text is None:
+        return None
+    try:
+        return [int(b) for b in text.split(",") if b]
+    except ValueError:
+        raise ValueError(f"buckets must be integers separated by commas, got {text[:80]!r}") from None
 
 
 class ZenohTransport:
@@ -203,11 +242,25 @@ class ZenohTransport:
                          "queries": 0, "replies": 0, "reply_bytes": 0, "served": 0}
         self._entities: list[Any] = []
         self._count_lock = threading.Lock()  # callbacks run on several Zenoh threads
+        self._throttle = LogThrottle(logger)
 
     def _count(self, name: str, nbytes: str, size: int) -> None:
         with self._count_lock:
             self.counters[name] += 1
             self.counters[nbytes] += size
+
+    def _where(self) -> str:
+        """The endpoints the session was asked to listen on and connect to, in words."""
+        parts = []
+        for what, key in (("listening on", "listen/endpoints"),
+                          ("connecting to", "connect/endpoints")):
+            try:
+                eps = json.loads(self.config.get_json(key))
+            except (zenoh.ZError, ValueError):
+                eps = None
+            if isinstance(eps, list) and eps:
+                parts.append(f"{what} {', '.join(map(str, eps))}")
+        return "; ".join(parts) or "no endpoint"
 
     def _key(self, kind: str, replica: str | None = None) -> str:
         return f"{self.name}/kg/{kind}/{replica or '*'}"
@@ -216,7 +269,8 @@ class ZenohTransport:
         try:
             session = zenoh.open(self.config)
         except zenoh.ZError as exc:
-            raise ConnectionError(f"cannot open the Zenoh session: {exc}") from None
+            raise ConnectionError(f"cannot open the Zenoh session ({self._where()}): "
+                                  f"{zenoh_cause(exc)}") from None
         self.session = session
         self.endpoints = _held(self.endpoints, self._locators(session))
         me = self.replica_id
@@ -224,24 +278,27 @@ class ZenohTransport:
         def on_sample(sample: Any) -> None:
             payload = sample.payload.to_bytes()
             self._count("samples", "sample_bytes", len(payload))
-            sink.on_message(payload)
+            sink.on_message(payload, _origin(sample.key_expr))
 
         def on_query(query: Any) -> None:
             self._count("served", "served", 0)
             params = query.parameters
+            digest = "digest" in params
             try:
-                if "digest" in params:
-                    payload = sink.digest_reply()
-                else:
-                    text = params.get("buckets")
-                    buckets = None if text is None else [int(b) for b in text.split(",") if b]
-                    payload = sink.state_reply(buckets)
+                buckets = None if digest else _buckets(params)
+            except ValueError as exc:  # a peer's malformed query: no answer, one line a minute
+                self._throttle.warn("a peer's query", f"kg replica {me}: ignored a malformed "
+                                    "query", exc)
+                return
+            try:
+                payload = sink.digest_reply() if digest else sink.state_reply(buckets)
                 query.reply(self._key("state", me), payload)
-            except Exception:
-                logger.exception("kg replica %s: answering %s failed", me, query.selector)
+            except Exception as exc:
+                self._throttle.warn("a peer's query", f"kg replica {me}: could not answer a "
+                                    "query", exc, exc_info=True)
 
         def on_alive(sample: Any) -> None:
-            replica = str(sample.key_expr).rsplit("/", 1)[-1]
+            replica = _origin(sample.key_expr)
             if replica != me:
                 sink.on_peer(replica, sample.kind == zenoh.SampleKind.PUT)
 
@@ -273,7 +330,8 @@ class ZenohTransport:
         self._publisher.put(payload)
         self._count("puts", "put_bytes", len(payload))
 
-    def _get(self, replica: str | None, parameters: str, timeout: float) -> list[bytes]:
+    def _get(self, replica: str | None, parameters: str, timeout: float) -> list[tuple[str, bytes]]:
+        """The replies to a state query: ``(origin, payload)`` each."""
         if self.session is None:
             return []
         selector = self._key("state", replica) + (f"?{parameters}" if parameters else "")
@@ -285,14 +343,14 @@ class ZenohTransport:
             if reply.ok is not None:
                 payload = reply.ok.payload.to_bytes()
                 self._count("replies", "reply_bytes", len(payload))
-                out.append(payload)
+                out.append((_origin(reply.ok.key_expr), payload))
         return out
 
-    def digests(self, replica: str | None = None, timeout: float = 2.0) -> list[bytes]:
+    def digests(self, replica: str | None = None, timeout: float = 2.0) -> list[tuple[str, bytes]]:
         return self._get(replica, "digest", timeout)
 
     def states(self, replica: str | None = None, buckets: list[int] | None = None,
-               timeout: float = 2.0) -> list[bytes]:
+               timeout: float = 2.0) -> list[tuple[str, bytes]]:
         params = "" if buckets is None else "buckets=" + ",".join(map(str, buckets))
         return self._get(replica, params, timeout)
 
