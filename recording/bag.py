@@ -8,7 +8,9 @@ from then on every byte goes to ``path`` itself, and the empty directory is made
 for the writer's ``metadata.yaml`` at the end and removed.
 
 Chunks: rosbags closes a chunk at 1 MiB; this writer also closes one after
-``chunk_period_s`` of wall time with data pending, and flushes it to the file, so a killed
+``chunk_period_s`` of wall time with data pending or after ``chunk_records`` messages
+(what bounds a simulation's chunks, written faster than real time), and flushes it to the
+file, so a killed
 process or a full disk loses at most the chunk being filled - everything before is whole
 records that an MCAP stream reader reads (the summary and footer come only at a clean
 close). Chunks are zstd-compressed.
@@ -26,10 +28,12 @@ from typing import Any, Literal
 from .topics import Topic
 from .types import Types
 
-__all__ = ["BagWriter", "RecordingError", "ROSBAG2_VERSION"]
+__all__ = ["BagWriter", "CHUNK_RECORDS", "RecordingError", "ROSBAG2_VERSION"]
 
 # rosbag2 metadata version 8: what Jazzy's ros2 bag reads (version 9 is Kilted's).
 ROSBAG2_VERSION: Literal[8] = 8
+# A real run writes ~100 messages in 0.5 s; a simulation thousands: this bounds its loss.
+CHUNK_RECORDS = 500
 
 
 class RecordingError(OSError):
@@ -40,13 +44,17 @@ class BagWriter:
     """See the module docstring. Not thread-safe: one thread writes (the recorder's)."""
 
     def __init__(self, path: str | os.PathLike[str], topics: Iterable[Topic], ty: Types, *,
-                 directory: bool = False, chunk_period_s: float = 0.5, compress: bool = True):
+                 directory: bool = False, chunk_period_s: float = 0.5,
+                 chunk_records: int = CHUNK_RECORDS, compress: bool = True):
         from rosbags.rosbag2 import Writer
         from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
 
         self.path = Path(path)
         self.directory = directory
         self.chunk_period_s = float(chunk_period_s)
+        if chunk_records < 1:
+            raise ValueError(f"chunk_records must be >= 1, got {chunk_records}")
+        self.chunk_records = int(chunk_records)
         if self.path.exists() or self.path.is_symlink():
             raise RecordingError(f"{self.path} exists; the recorder never overwrites a file")
         parent = self.path.parent
@@ -100,7 +108,8 @@ class BagWriter:
         self._writer.write(self._connections[topic], stamp_ns, data)
         self.counts[topic] += 1
         self._pending += 1
-        if time.monotonic() - self._chunk_started >= self.chunk_period_s:
+        if self._pending >= self.chunk_records \
+                or time.monotonic() - self._chunk_started >= self.chunk_period_s:
             self.flush()
 
     def flush(self) -> None:

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .bag import BagWriter
+from .bag import CHUNK_RECORDS, BagWriter
 from .records import HeadGeometry
 from .topics import TOPICS, Encoder, Stamper
 from .types import DEFAULT_DISTRO, types
@@ -56,13 +56,13 @@ class Recorder:
 
     def __init__(self, path: str | os.PathLike[str], *, geometry: HeadGeometry | None = None,
                  stamp_offset_s: float = 0.0, lossless: bool = False, maxsize: int = 4096,
-                 chunk_period_s: float = 0.5, marker_scale_s: float = 10.0,
-                 distro: str = DEFAULT_DISTRO):
+                 chunk_period_s: float = 0.5, chunk_records: int = CHUNK_RECORDS,
+                 marker_scale_s: float = 10.0, distro: str = DEFAULT_DISTRO):
         self.path = Path(path)
         self.types = types(distro)
         self.writer = BagWriter(self.path, TOPICS.values(), self.types,
                                 directory=is_bag_directory(self.path),
-                                chunk_period_s=chunk_period_s)
+                                chunk_period_s=chunk_period_s, chunk_records=chunk_records)
         self.encoder = Encoder(self.types, geometry, stamper=Stamper(stamp_offset_s),
                                marker_scale_s=marker_scale_s)
         from .pipe import Pipe

@@ -63,9 +63,17 @@ def test_replay_json_equals_the_simulations(simulated, capsys):
 
 def test_replay_recomputes_a_recording_cut_short(simulated, tmp_path, capsys):
     summary, path = simulated
+    from mcap.reader import make_reader
+
+    with path.open("rb") as f:
+        summary_ = make_reader(f).get_summary()
+    assert summary_ is not None
+    chunks = sorted(summary_.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    assert len(chunks) >= 2     # at most 500 messages a chunk, however fast the machine
+    last = chunks[-1]
     data = path.read_bytes()
-    cut = tmp_path / "cut.mcap"
-    cut.write_bytes(data[: len(data) // 2])
+    cut = tmp_path / "cut.mcap"      # killed while the last chunk was being written
+    cut.write_bytes(data[: last.chunk_start_offset + last.chunk_length // 2])
     code, out, err = run(capsys, "replay", cut, "--json")
     assert code == 0 and err                      # notes: cut short, no end
     part = json.loads(out)

@@ -57,7 +57,7 @@ def test_our_recordings_open_in_reruns_mcap_reader(tmp_path):
     from rerun.chunk import McapReader
 
     records = synthetic_run(80)
-    record(tmp_path / "run.mcap", records)
+    record(tmp_path / "run.mcap", records, chunk_records=100)
     info = McapReader(tmp_path / "run.mcap", timeline_type="duration_ns").info()
     assert info.profile == "ros2" and info.summary_source == "embedded"
     assert {c.topic: c.message_count for c in info.channels}["/joint_states"] == 80
@@ -65,8 +65,14 @@ def test_our_recordings_open_in_reruns_mcap_reader(tmp_path):
               McapReader(tmp_path / "run.mcap", timeline_type="duration_ns").stream()}
     assert {"joint_states", "tf", "attention", "neck"} <= topics
     # cut short: rerun recovers it too
+    from mcap.reader import make_reader
+
+    with (tmp_path / "run.mcap").open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and len(summary.chunk_indexes) >= 2
+    last = max(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
     data = (tmp_path / "run.mcap").read_bytes()
-    (tmp_path / "cut.mcap").write_bytes(data[: len(data) * 2 // 3])
+    (tmp_path / "cut.mcap").write_bytes(data[: last.chunk_start_offset + last.chunk_length // 2])
     cut = McapReader(tmp_path / "cut.mcap", timeline_type="duration_ns", recover=True).info()
     assert cut.summary_source != "embedded" and cut.message_count > 0
     shutil.rmtree(tmp_path)
