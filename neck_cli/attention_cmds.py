@@ -55,10 +55,13 @@ def policies_arg(text: str) -> list[str]:
     """``paper,coverage`` -> the registered policy names, each once, in order."""
     from attention.policies import policy_names
 
-    names = [n.strip() for n in text.split(",") if n.strip()]
+    names = [n.strip() for n in text.split(",")]
     known = policy_names()
+    if "" in names:
+        raise argparse.ArgumentTypeError(
+            f"empty policy name in {text!r}: give NAME or NAME,NAME,... of {', '.join(known)}")
     bad = [n for n in names if n not in known]
-    if not names or bad:
+    if bad:
         raise argparse.ArgumentTypeError(
             f"unknown policy {', '.join(bad) or repr(text)}; known: {', '.join(known)}")
     return list(dict.fromkeys(names))

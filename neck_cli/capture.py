@@ -29,11 +29,11 @@ def add_capture_options(p: argparse.ArgumentParser, *, view: bool = True,
                         speed: bool = False) -> None:
     p.add_argument("--record", metavar="PATH",
                    help="record the run as ROS 2 messages: PATH.mcap is one MCAP file, any "
-                        "other PATH a rosbag2 bag directory (needs neck[record])")
+                        "other PATH a rosbag2 bag directory (needs the record extra)")
     if view:
         p.add_argument("--view", nargs="?", const="auto", choices=("auto", "spawn", "web"),
                        help="show the run live in rerun: a native viewer with a display, "
-                            "else the web viewer served on 127.0.0.1 (needs neck[viz])")
+                            "else the web viewer served on 127.0.0.1 (needs the viz extra)")
     if speed:
         p.add_argument("--speed", type=float, metavar="X",
                        help="with --view: play simulated time at X times real speed "
@@ -46,7 +46,7 @@ def missing_extra(module: str, extra: str) -> str | None:
 
     if importlib.util.find_spec(module) is None:
         return (f"{module} is not installed: install the optional extra with "
-                f"pip install 'neck[{extra}]'")
+                f"pip install -e '.[{extra}]' from the checkout")
     return None
 
 

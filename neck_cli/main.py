@@ -35,7 +35,7 @@ COMMAND_MODULES = [
 # `neck --help` lists the commands in the order a user meets them: the demo and the
 # emulated head first, then a real head from finding it to running on it, then the tools.
 HELP_ORDER = ["demo", "simulate", "emulate", "scan", "calibrate", "doctor", "look", "monitor",
-              "run", "replay", "view", "kg", "config", "find-port", "udev", "reg", "torque",
+              "run", "kg", "replay", "view", "config", "find-port", "udev", "reg", "torque",
               "reboot", "factory-reset"]
 
 

@@ -8,7 +8,7 @@ the run's summary computed again from the recorded samples and events (with ``--
 ``neck simulate --json`` object, equal to the run's own) and ``--plot DIR`` draws the
 figures ``neck simulate --plot`` draws; a recording of ``neck monitor`` replays as the
 joints' summary. A file cut short replays up to its last whole chunk, with a note on
-stderr. ``neck view`` draws the recording in rerun (needs ``neck[viz]``): a native viewer
+stderr. ``neck view`` draws the recording in rerun (needs the ``viz`` extra): a native viewer
 with a display, else the web viewer on 127.0.0.1, served until Ctrl-C. A file that is not
 a recording, or a missing optional extra, exits 2.
 """
@@ -28,7 +28,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "replay", help="a recording's summary (and figures), from the file alone",
         description="Compute a recorded run's summary again from its samples and events; "
                     "with --json the `neck simulate --json` object.")
-    p.add_argument("file", metavar="FILE", help="a .mcap file or bag directory of --record")
+    p.add_argument("file", metavar="FILE", type=recording_arg,
+                   help="a .mcap file or bag directory of --record")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="DIR", help="draw the run's figures into DIR")
     p.set_defaults(func=cmd_replay, _parser=p)
@@ -37,11 +38,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "view", help="draw a recording in rerun (3D scene, head, timelines)",
         description="Show a recording in rerun: the scene, the points coloured by "
                     "unattended time, the head and its camera, and timelines.")
-    p.add_argument("file", metavar="FILE", help="a .mcap file or bag directory of --record")
+    p.add_argument("file", metavar="FILE", type=recording_arg,
+                   help="a .mcap file or bag directory of --record")
     p.add_argument("--mode", choices=("auto", "spawn", "web"), default="auto",
                    help="spawn a native viewer, or serve the web viewer on 127.0.0.1 "
                         "(default auto: native with a display, else web)")
     p.set_defaults(func=cmd_view, _parser=p)
+
+
+def recording_arg(text: str) -> str:
+    """argparse type of FILE: never blank (an empty path would name the current directory)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("the recording is empty: give a .mcap file or a bag "
+                                         "directory that --record wrote")
+    return text
 
 
 def _err(command: str, text: str) -> None:
@@ -92,9 +102,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(s), flush=True)
     elif result.report is not None:
-        from neck_cli.attention_cmds import format_summary
-
-        print(format_summary(s), flush=True)
+        print(_format_attention(s, rec.start.data), flush=True)
     else:
         print(format_joints(s), flush=True)
     if args.plot is not None:
@@ -117,6 +125,17 @@ def _plot(rec, result, out: str) -> None:
                           dwell=start["dwell_s"], seed=start["seed"])
     for path in write_figures(results, out):
         _err("replay", f"wrote {path}")
+
+
+def _format_attention(s: dict, start: dict) -> str:
+    """``neck simulate``'s text; a recording of ``neck run`` says so instead of 'simulated'."""
+    from neck_cli.attention_cmds import format_summary
+
+    lines = format_summary(s).splitlines()
+    if start.get("command") != "simulate":
+        lines[0] = (f"scenario {s['scenario']}  policy {s['policy']}  {s['duration_s']:.1f} s "
+                    f"recorded by neck {start.get('command')} ({start.get('clock')} clock)")
+    return "\n".join(lines)
 
 
 def format_joints(s: dict) -> str:

@@ -73,7 +73,7 @@ class BagWriter:
         if not (callable(getattr(storage, "close_chunk", None)) and hasattr(storage, "bio")):
             self._writer.abort()
             raise RecordingError("this rosbags version's MCAP writer has no close_chunk(); "
-                                 "install rosbags >=0.11,<0.12 (pip install 'neck[record]')")
+                                 "install rosbags >=0.11,<0.12 (pip install -e '.[record]' from the checkout)")
         self._storage = storage
         if not directory:
             self._adopt_file()

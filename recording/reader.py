@@ -86,8 +86,9 @@ def read_messages(path: str | os.PathLike[str], *, ty: Types | None = None,
         records = StreamReader(f).records
         try:
             first = next(records)
-        except Exception as exc:   # InvalidMagic, or too short to hold a header
-            raise RecordingFileError(f"{file} is not an MCAP file ({exc})") from None
+        except Exception:   # InvalidMagic, or too short to hold a header
+            raise RecordingFileError(f"{file} is not an MCAP file: it does not begin with "
+                                     "MCAP's magic bytes and header") from None
         if getattr(first, "profile", None) != "ros2":
             raise RecordingFileError(f"{file} is MCAP but not a ROS 2 recording (profile "
                                      f"{getattr(first, 'profile', '?')!r})")

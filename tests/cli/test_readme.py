@@ -219,6 +219,80 @@ def run_embedding_example(shell, block: Block) -> None:
     assert shown, "the README shows no output of the embedding example"
 
 
+def run_recording_section(shell, block: Block) -> None:
+    """The recording section: every command of its shell block in order (monitor, --view and
+    neck view run until Ctrl-C, once up; a served view's page is fetched first), then its
+    Python block on the file the commands recorded."""
+    import importlib.util
+
+    # Looked up, not imported: importing rerun here would open its runtime in this process.
+    missing = [m for m in ("rosbags", "mcap", "rerun") if importlib.util.find_spec(m) is None]
+    if missing:
+        pytest.skip(f"needs the record and viz extras ({', '.join(missing)} missing)")
+    sh = shell(emulator=False)
+    cmds = commands(block.text)
+    assert len(cmds) >= 8
+    headless = {k: v for k, v in ENV.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    for command in cmds:
+        argv = sh.argv(command)
+        if argv[3] == "monitor":
+            code = _until_interrupted(argv, sh.cwd, headless, b"pan", "stdout")
+        elif "--view" in argv or argv[3] == "view":
+            code = _until_interrupted(argv, sh.cwd, headless, b"serving the view at", "stderr")
+        else:
+            done = subprocess.run(argv, cwd=sh.cwd, env=headless, capture_output=True,
+                                  text=True, stdin=subprocess.DEVNULL, timeout=600)
+            assert done.returncode == 0, (command, done.stderr[-2000:])
+            continue
+        assert code == 130, command
+    assert (sh.cwd / "run.mcap").is_file() and (sh.cwd / "monitor.mcap").is_file()
+    assert sorted(p.name for p in (sh.cwd / "bag").iterdir()) == ["bag.mcap", "metadata.yaml"]
+    assert {"scene_exp1.png", "scene_exp2_two_tables.png"} <= {
+        p.name for p in (sh.cwd / "figs").iterdir()}
+    (python,) = [b for b in section("## Recording, replay and the live view")
+                 if b.lang == "python"]
+    topic, stamp, names, _ = sh.python(python.text).split(" ", 3)
+    assert topic == "/joint_states" and int(stamp) >= 0 and "pan" in names
+
+
+def _until_interrupted(argv: list[str], cwd: Path, env: dict[str, str], ready: bytes,
+                       stream: str) -> int:
+    """Run ``argv`` until ``ready`` shows on ``stream``; GET a served view; then Ctrl-C."""
+    import select
+    import urllib.request
+
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=cwd,
+                            env=env, stdin=subprocess.DEVNULL)
+    try:
+        pipe = proc.stdout if stream == "stdout" else proc.stderr
+        assert pipe is not None
+        seen, deadline = b"", time.monotonic() + 180
+        while ready not in seen:
+            assert time.monotonic() < deadline, seen
+            if select.select([pipe], [], [], 1.0)[0]:
+                chunk = os.read(pipe.fileno(), 4096)
+                assert chunk, (proc.wait(), seen)
+                seen += chunk
+        url = re.search(rb"(http://127\.0\.0\.1:\d+/\S*)", seen)
+        if url:
+            with urllib.request.urlopen(url.group(1).decode(), timeout=30) as page:
+                assert b"<html" in page.read().lower()
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for p in (proc.stdout, proc.stderr):
+            if p is not None:
+                p.close()
+    return proc.returncode
+
+
+def part_of_the_recording_section(shell, block: Block) -> None:
+    """Run with the section's shell block (it reads the file that block records)."""
+
+
 def not_code(shell, block: Block) -> None:
     """A directory listing or an example's output: nothing to run."""
 
@@ -241,6 +315,8 @@ BLOCKS = {
     "import time": part_of_the_zenoh_section,
     "import json": part_of_the_zenoh_section,
     "neck run exp1 --port /dev/ttyUSB0 --kg-name neck": part_of_the_zenoh_section,
+    "neck simulate exp2_two_tables --duration 10 --record run.mcap": run_recording_section,
+    "from mcap.reader import make_reader": part_of_the_recording_section,
 }
 
 

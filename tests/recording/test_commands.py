@@ -162,9 +162,9 @@ def test_a_missing_extra_is_named(monkeypatch, tmp_path, capsys):
     monkeypatch.setattr(importlib.util, "find_spec",
                         lambda name, *a: None if name in ("rerun", "rosbags") else real(name, *a))
     code, _, err = run(capsys, "simulate", "exp1", "--view")
-    assert code == 2 and "neck[viz]" in err
+    assert code == 2 and "[viz]" in err       # the extra to install is named
     code, _, err = run(capsys, "simulate", "exp1", "--record", tmp_path / "x.mcap")
-    assert code == 2 and "neck[record]" in err
+    assert code == 2 and "[record]" in err
 
 
 # -- neck monitor ------------------------------------------------------------------------
