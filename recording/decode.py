@@ -53,44 +53,65 @@ class Recording:
 
 
 def decode_messages(messages: Iterable[Message], info: Messages) -> Recording:
+    """The records of ``messages`` in their order; those before the START (a file read as
+    a stream has ``/tf_static`` first) are decoded once START gave the stamps' offset."""
     out = Recording(info)
-    offset = 0.0
-    scene: Scene | None = None
+    state = _State()
+    early: list[Message] = []
     for m in messages:
-        t = m.stamp_ns / 1e9 - offset
-        if m.topic == TOPICS["run_info"].name:
-            rec: Any = RunInfo(m.msg.t, RUN_PHASES[m.msg.phase], json.loads(m.msg.data))
-            if rec.phase == "start":
-                out.start = rec
-                offset = float(rec.data.get("stamp_offset_s", 0.0))
-            else:
-                out.end = rec
-        elif m.topic == TOPICS["joint_states"].name:
-            rec = JointSample(t, tuple(m.msg.name), tuple(m.msg.position.tolist()),
-                              tuple(m.msg.velocity.tolist()), tuple(m.msg.effort.tolist()))
-        elif m.topic == TOPICS["points"].name:
-            rec = _points(m.msg)
-        elif m.topic == TOPICS["events"].name:
-            e = m.msg
-            rec = Event(e.t, EVENT_KINDS[e.kind], tuple(e.ids), e.detail,
-                        tuple(e.values.tolist()), json.loads(e.info) if e.info else {})
-        elif m.topic == TOPICS["goals"].name:
-            g = m.msg
-            rec = Goal(g.t, tuple(g.targets), g.pan, g.tilt, g.arrival_t, tuple(g.tour))
-        elif m.topic in (TOPICS["tf"].name, TOPICS["tf_static"].name):
-            rec = Transforms(t, tuple(_transform(x) for x in m.msg.transforms),
-                             static=m.topic == TOPICS["tf_static"].name)
-        elif m.topic == TOPICS["diagnostics"].name:
-            rec = Health(t, tuple(_health(s) for s in m.msg.status))
-        elif m.topic == TOPICS["markers"].name:
-            new = Scene(t, _scene_items(m.msg))
-            if scene is not None and new.items == scene.items:
-                continue
-            rec = scene = new
-        else:
+        if out.start is None and m.topic != TOPICS["run_info"].name:
+            early.append(m)
             continue
-        out.records.append(rec)
+        _decode(m, out, state)
+        if early and out.start is not None:
+            for e in early:
+                _decode(e, out, state)
+            early = []
+    for e in early:     # no START in the file: stamps taken as they are
+        _decode(e, out, state)
     return out
+
+
+@dataclass
+class _State:
+    offset: float = 0.0              # the START's stamp_offset_s
+    scene: Scene | None = None       # the last scene (markers repeat it)
+
+
+def _decode(m: Message, out: Recording, state: _State) -> None:
+    t = m.stamp_ns / 1e9 - state.offset
+    if m.topic == TOPICS["run_info"].name:
+        rec: Any = RunInfo(m.msg.t, RUN_PHASES[m.msg.phase], json.loads(m.msg.data))
+        if rec.phase == "start":
+            out.start = rec
+            state.offset = float(rec.data.get("stamp_offset_s", 0.0))
+        else:
+            out.end = rec
+    elif m.topic == TOPICS["joint_states"].name:
+        rec = JointSample(t, tuple(m.msg.name), tuple(m.msg.position.tolist()),
+                          tuple(m.msg.velocity.tolist()), tuple(m.msg.effort.tolist()))
+    elif m.topic == TOPICS["points"].name:
+        rec = _points(m.msg)
+    elif m.topic == TOPICS["events"].name:
+        e = m.msg
+        rec = Event(e.t, EVENT_KINDS[e.kind], tuple(e.ids), e.detail,
+                    tuple(e.values.tolist()), json.loads(e.info) if e.info else {})
+    elif m.topic == TOPICS["goals"].name:
+        g = m.msg
+        rec = Goal(g.t, tuple(g.targets), g.pan, g.tilt, g.arrival_t, tuple(g.tour))
+    elif m.topic in (TOPICS["tf"].name, TOPICS["tf_static"].name):
+        rec = Transforms(t, tuple(_transform(x) for x in m.msg.transforms),
+                         static=m.topic == TOPICS["tf_static"].name)
+    elif m.topic == TOPICS["diagnostics"].name:
+        rec = Health(t, tuple(_health(s) for s in m.msg.status))
+    elif m.topic == TOPICS["markers"].name:
+        new = Scene(t, _scene_items(m.msg))
+        if state.scene is not None and new.items == state.scene.items:
+            return
+        rec = state.scene = new
+    else:
+        return
+    out.records.append(rec)
 
 
 def _points(p: Any) -> PointsSample:

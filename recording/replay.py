@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .decode import Recording
-from .records import Event, Health, JointSample, PointsSample, RunInfo, Scene
+from .records import Event, Health, JointSample, PointsSample
 
 __all__ = ["Replay", "replay", "joint_summary", "ReplayError"]
 
@@ -68,7 +68,8 @@ def _attention(rec: Recording, start: Mapping[str, Any], end: Mapping[str, Any] 
     metrics = Metrics(head, settle_velocity=start["settle_velocity"],
                       record_timeline=record_timeline)
     # The metrics' interval starts at END's t0; a run cut short starts at its first record.
-    first = next((r.t for r in rec.records if not isinstance(r, (RunInfo, Scene))), 0.0)
+    first = next((r.t for r in rec.records if isinstance(r, (JointSample, PointsSample))),
+                 0.0)
     t0 = float(end["t0"]) if end is not None and end.get("t0") is not None else first
     metrics.start(t0)
     joints: JointSample | None = None

@@ -19,7 +19,7 @@ import pytest
 from recording.bag import RecordingError
 from recording.reader import Messages, read_messages, read_recording
 from recording.recorder import Recorder
-from recording.records import JointSample, PointsSample
+from recording.records import JointSample, PointsSample, RunInfo, Transforms
 from recording.topics import TOPICS
 
 from .conftest import GEOMETRY, IDS, expected_counts, independent_read, synthetic_run
@@ -286,3 +286,29 @@ def test_a_simulated_run_is_stamped_with_simulated_time_and_a_real_one_with_wall
     s, r = sim["/joint_states"][0].header.stamp, real["/joint_states"][0].header.stamp
     assert (s.sec, s.nanosec) == (12, 500_000_000)
     assert (r.sec, r.nanosec) == (1_700_000_012, 500_000_000)
+
+
+def test_a_real_runs_file_cut_short_reads_on_the_runs_clock(tmp_path):
+    # Read as a stream, /tf_static comes before the START that gives the stamps' offset:
+    # every record still comes back on the run's clock, as from the whole file.
+    offset = 1.7e9
+    records = synthetic_run(300)
+    records[0] = RunInfo(0.0, "start", {**records[0].data, "stamp_offset_s": offset})
+    record(tmp_path / "run.mcap", records, stamp_offset_s=offset, chunk_records=100)
+    whole = read_recording(tmp_path / "run.mcap")
+    from mcap.reader import make_reader
+
+    with (tmp_path / "run.mcap").open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and len(summary.chunk_indexes) >= 3
+    last = max(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    data = (tmp_path / "run.mcap").read_bytes()
+    (tmp_path / "cut.mcap").write_bytes(data[: last.chunk_start_offset + last.chunk_length // 2])
+    cut = read_recording(tmp_path / "cut.mcap")
+    assert cut.info.truncated and cut.start == records[0] and cut.end is None
+    assert 0 < len(cut.records) < len(whole.records)
+    assert max(r.t for r in cut.records) <= 300 * 0.025
+    static = [r for r in cut.records if isinstance(r, Transforms) and r.static]
+    assert static and all(abs(r.t) < 1e-6 for r in static)
+    wanted = {(type(r).__name__, round(r.t, 6)) for r in whole.records}
+    assert {(type(r).__name__, round(r.t, 6)) for r in cut.records} <= wanted
