@@ -50,6 +50,16 @@ def missing_extra(module: str, extra: str) -> str | None:
     return None
 
 
+def spawn_problem(mode: str) -> str | None:
+    """Why a native viewer (``spawn``) cannot open here, or None."""
+    from recording.rerun_view import has_display
+
+    if mode == "spawn" and not has_display():
+        return ("spawn opens a native viewer, and neither DISPLAY nor WAYLAND_DISPLAY is "
+                "set: use web (rerun's web viewer on 127.0.0.1) or auto")
+    return None
+
+
 def check_capture(args: argparse.Namespace) -> str | None:
     """What is wrong with the capture flags (exit 2), or ``None``."""
     record = getattr(args, "record", None)
@@ -63,8 +73,9 @@ def check_capture(args: argparse.Namespace) -> str | None:
             return f"--record: {path} exists; the recorder never overwrites (choose a new path)"
         if not path.parent.is_dir():
             return f"--record: {path.parent} is not a directory"
-    if getattr(args, "view", None) is not None:
-        msg = missing_extra("rerun", VIEW_EXTRA)
+    view = getattr(args, "view", None)
+    if view is not None:
+        msg = missing_extra("rerun", VIEW_EXTRA) or spawn_problem(view)
         if msg:
             return f"--view: {msg}"
     speed = getattr(args, "speed", None)

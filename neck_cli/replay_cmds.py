@@ -19,8 +19,8 @@ import argparse
 import json
 import sys
 
-from neck_cli.capture import missing_extra, serve_until_interrupted
-from neck_cli.exits import EXIT_OK, EXIT_USAGE
+from neck_cli.capture import missing_extra, serve_until_interrupted, spawn_problem
+from neck_cli.exits import EXIT_FAIL, EXIT_OK, EXIT_USAGE
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -151,7 +151,7 @@ def format_joints(s: dict) -> str:
 
 
 def cmd_view(args: argparse.Namespace) -> int:
-    problem = missing_extra("rerun", "viz")
+    problem = missing_extra("rerun", "viz") or spawn_problem(args.mode)
     if problem:
         _err("view", problem)
         return EXIT_USAGE
@@ -175,7 +175,11 @@ def cmd_view(args: argparse.Namespace) -> int:
                      stamp_offset_s=float(rec.start.data.get("stamp_offset_s", 0.0)))
     for record in rec.records:
         view.log(record)
-    sink.close()
+    try:
+        sink.close()
+    except Exception as exc:      # rerun's RuntimeError: the viewer never came or went away
+        _err("view", f"the viewer did not take the recording: {exc}")
+        return EXIT_FAIL
     _err("view", f"{len(rec.records)} records drawn")
     if sink.address:
         serve_until_interrupted("view", sink.address)

@@ -37,9 +37,14 @@ class LiveView:
         return self._pipe.put(record)
 
     def close(self) -> PipeStats:
-        """Draw what is queued, flush the stream; the view's drop counts and error."""
+        """Draw what is queued, flush the stream; the view's drop counts and error (a
+        viewer that went away is that error, never raised: the run's results stand)."""
         stats = self._pipe.close()
-        self.sink.close()
+        try:
+            self.sink.close()
+        except Exception as exc:    # rerun's RuntimeError: no viewer to flush to
+            if stats.error is None:
+                stats.error = exc
         return stats
 
 

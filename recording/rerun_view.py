@@ -36,7 +36,8 @@ from .records import (
     Scene,
 )
 
-__all__ = ["RerunView", "open_stream", "ViewSink", "VIEW_MODES", "rerun_available"]
+__all__ = ["RerunView", "open_stream", "ViewSink", "VIEW_MODES", "rerun_available",
+           "has_display"]
 
 VIEW_MODES = ("auto", "spawn", "web")
 HEAD = "world/pan"
@@ -189,6 +190,13 @@ class ViewSink:
             self.stream.disconnect()
 
 
+def has_display() -> bool:
+    """Whether a native viewer can open a window here (X11 or Wayland)."""
+    import os
+
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -199,8 +207,6 @@ def open_stream(mode: str = "auto", *, path: str | Path | None = None,
                 application: str = "neck") -> ViewSink:
     """A rerun stream for ``mode``: ``spawn`` a native viewer, serve the ``web`` viewer on
     127.0.0.1, ``auto`` (spawn with a display, web without), or ``file`` (``path``)."""
-    import os
-
     import rerun as rr
 
     if mode not in VIEW_MODES + ("file",):
@@ -212,8 +218,7 @@ def open_stream(mode: str = "auto", *, path: str | Path | None = None,
         stream.save(str(path))
         return ViewSink(stream, "file", str(path))
     if mode == "auto":
-        mode = "spawn" if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY") \
-            else "web"
+        mode = "spawn" if has_display() else "web"
     if mode == "spawn":
         stream.spawn()
         return ViewSink(stream, "spawn", None)

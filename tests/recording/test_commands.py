@@ -167,6 +167,16 @@ def test_a_missing_extra_is_named(monkeypatch, tmp_path, capsys):
     assert code == 2 and "[record]" in err
 
 
+def test_a_native_viewer_without_a_display_is_refused(monkeypatch, tmp_path, capsys):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    code, _, err = run(capsys, "simulate", "exp1", "--view", "spawn", "--record",
+                       tmp_path / "x.mcap")
+    assert code == 2 and not (tmp_path / "x.mcap").exists()
+    code, _, _ = run(capsys, "view", tmp_path / "x.mcap", "--mode", "spawn")
+    assert code == 2
+
+
 # -- neck monitor ------------------------------------------------------------------------
 
 @pytest.fixture

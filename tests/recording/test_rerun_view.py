@@ -48,6 +48,23 @@ def test_every_record_kind_reaches_its_entity(tmp_path):
     assert got["events"] > 0
 
 
+def test_a_viewer_that_goes_away_is_the_views_error_not_the_runs(tmp_path):
+    from recording.live import LiveView
+    from recording.rerun_view import ViewSink
+
+    class Gone(ViewSink):
+        def close(self) -> None:
+            super().close()
+            raise RuntimeError("gRPC has been unable to connect")
+
+    rrd = open_stream("file", path=tmp_path / "v.rrd")
+    view = LiveView(Gone(rrd.stream, "file", rrd.address), GEOMETRY)
+    for r in synthetic_run(10):
+        view.put(r)
+    stats = view.close()
+    assert isinstance(stats.error, RuntimeError) and stats.handled > 0
+
+
 def test_bad_mode():
     with pytest.raises(ValueError):
         open_stream("hologram")
