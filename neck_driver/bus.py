@@ -1,11 +1,9 @@
 """DynamixelBus: typed, snake_case Protocol 2.0 transactions over the SDK's PacketHandler.
 
-Each transaction is one attempt (``_*_once``) that raises for what went wrong, retried when
-the status was missing or malformed; ``_raise_for`` is the one place where SDK result codes
-become exceptions. An alert is data plus an alert: after the transaction Hardware Error
-Status is read once to decode it (``docs/design.md``, Driver: the bus). Vendor camelCase
-stays here and in ``port``.
-"""
+Each transaction is one attempt (``_*_once``) that raises for what went wrong, retried when the
+status was missing or malformed; ``_raise_for`` is the one place where SDK result codes become
+exceptions. An alert is data plus an alert: Hardware Error Status is then read once to decode
+it (``docs/design.md``, Driver: the bus). Vendor camelCase stays here and in ``port``."""
 
 from __future__ import annotations
 
@@ -376,8 +374,7 @@ class DynamixelBus(RegisterAccess):
         self.alerts.pop(servo_id, None)
 
     def factory_reset(self, servo_id: int, option: int = 0x02) -> None:
-        """Factory Reset: 0xFF everything, 0x01 all but ID, 0x02 all but ID and baud.
-        Not retried: a lost reply does not mean it did not happen."""
+        """Factory Reset: 0xFF everything, 0x01 all but ID, 0x02 all but ID and baud; not retried."""
         if option not in (0x01, 0x02, 0xFF):
             raise LimitError(f"factory reset option must be 0x01, 0x02 or 0xFF, got {option}",
                              servo_id=servo_id, value=option)

@@ -46,7 +46,7 @@ def pytest_configure(config):
 
 
 def _fds() -> dict[int, str]:
-    out = {}
+    out: dict[int, str] = {}
     try:
         names = os.listdir(_FD_DIR)
     except OSError:

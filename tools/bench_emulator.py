@@ -176,8 +176,8 @@ def read_us(dynamics: str, count: int = 3000) -> float:
 
 def trial(dynamics: str, duration: float = 120.0) -> tuple[float, dict]:
     """(wall s, max unattended seen / observed s and attended count) of one trial."""
-    from attention.scenario import bundled_scenarios, load_scenario
-    from attention.simulate import simulate
+    from attention.trials.scenario_file import bundled_scenarios, load_scenario
+    from attention.trials.simulate import simulate
 
     scenario = load_scenario(bundled_scenarios()["exp1"])
     opts = {name: {"dynamics": dynamics} for name in ("pan", "tilt")}

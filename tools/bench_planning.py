@@ -73,6 +73,7 @@ def bench_full(sizes, repeat: int, seed: int):
         t0 = time.perf_counter()
         lb = lower_bound(targets, FOVEA.half_extents(targets), METRIC, DWELL)
         lb_time = time.perf_counter() - t0
+        assert p is not None and lb is not None, "a static scene has a plan and a bound"
         rows.append({"points": n, "fixations": len(p.fixations),
                      "plan_ms_median": ms(statistics.median(times)), "plan_ms_min": ms(min(times)),
                      "plan_ms_max": ms(max(times)),
@@ -97,9 +98,11 @@ def bench_incremental(n: int, trials: int, seed: int):
         t0 = time.perf_counter()
         planner.update(ids2, t2)
         add.append(time.perf_counter() - t0)
+        assert planner.plan is not None
         repaired = planner.plan.cycle_time_s
         t0 = time.perf_counter()
         fresh = CoveragePlanner(METRIC, DWELL, fovea=FOVEA, limits=LIMITS).update(ids2, t2)
+        assert fresh is not None
         rebuild.append(time.perf_counter() - t0)
         cycles.append(repaired / fresh.cycle_time_s)
         drop = int(rng.integers(n))
@@ -116,7 +119,7 @@ def bench_incremental(n: int, trials: int, seed: int):
             "rebuild_ms_min": ms(min(rebuild)),
             "repaired_over_rebuilt_cycle_median": round(statistics.median(cycles), 3),
             "repaired_over_rebuilt_cycle_max": round(max(cycles), 3),
-            "fixations_after": len(planner.plan.fixations)}
+            "fixations_after": len(planner.plan.fixations) if planner.plan else 0}
 
 
 def table_targets(count: int) -> np.ndarray:
@@ -135,6 +138,8 @@ def bench_tables():
                               .update(ids, targets), 5)
         slid = CoveragePlanner(METRIC, DWELL, fovea=FOVEA, slack=1.0).update(ids, targets)
         lb = lower_bound(targets, FOVEA.half_extents(targets), METRIC, DWELL)
+        assert plan is not None and slid is not None and lb is not None, \
+            "a static scene has a plan and a bound"
         rows.append({"tables": count, "points": len(ids), "fixations": len(plan.fixations),
                      "cycle_s": round(plan.cycle_time_s, 3),
                      "max_gap_s": round(plan.max_gap_s, 3),

@@ -86,7 +86,7 @@ def _events(duration: float, vanish_every: float, overload_every: float, offset:
 
 def _job(spec: dict) -> dict:
     logging.disable(logging.WARNING)   # the fault policy logs every ridden-out failure
-    import trials  # type: ignore[import-not-found]  # on sys.path: tests/reliability
+    import trials  # on sys.path: tests/reliability
 
     events = _events(spec["duration"], spec["vanish_every"], spec["overload_every"],
                      spec["offset"], spec["vanish_s"]) if spec["faulty"] else []

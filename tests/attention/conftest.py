@@ -12,7 +12,7 @@ _HERE = str(Path(__file__).resolve().parent)
 if _HERE not in sys.path:
     sys.path.insert(0, _HERE)
 
-import system_rig  # type: ignore[import-not-found]  # noqa: E402 - on sys.path above
+import system_rig  # noqa: E402 - on sys.path above
 
 
 @pytest.fixture

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from system_rig import (  # type: ignore[import-not-found]  # on sys.path: conftest.py
+from system_rig import (  # on sys.path: conftest.py
     bus_names,
     demo_graph,
     run_with,

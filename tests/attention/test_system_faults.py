@@ -12,7 +12,7 @@ import threading
 import time
 
 import pytest
-from system_rig import (  # type: ignore[import-not-found]  # on sys.path: conftest.py
+from system_rig import (  # on sys.path: conftest.py
     bus_names,
     demo_graph,
     run_with,

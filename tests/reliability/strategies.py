@@ -26,11 +26,11 @@ XL430_VMAX = round(265 * RAD_S_PER_VELOCITY_UNIT, 3)
 def joint_configs(draw, servo_id: int) -> JointConfig:
     reverse = draw(st.booleans())
     zero = draw(st.integers(-1000, 1000))
-    ends = sorted((ticks_to_rad(0, reverse=reverse, zero_offset=zero),
-                   ticks_to_rad(4095, reverse=reverse, zero_offset=zero)))
+    first, last = sorted((ticks_to_rad(0, reverse=reverse, zero_offset=zero),
+                          ticks_to_rad(4095, reverse=reverse, zero_offset=zero)))
     a = draw(st.floats(0.0, 1.0))
     b = draw(st.floats(0.0, 1.0))
-    ends = (ends[0] + 1e-9, ends[1] - 1e-9)
+    ends = (first + 1e-9, last - 1e-9)
     lo, hi = sorted((ends[0] + a * (ends[1] - ends[0]), ends[0] + b * (ends[1] - ends[0])))
     if hi - lo < 3 * RAD_PER_TICK:
         hi = min(lo + 3 * RAD_PER_TICK, ends[1])

@@ -78,6 +78,7 @@ def build(rec, genuine: bytes, target: int) -> bytes:
             out += genuine[:-1] + bytes((genuine[-1] ^ 0x5A,))
         elif kind == "reid":
             st_ = p.decode_one(genuine)
+            assert isinstance(st_, p.Status)
             out += p.Status(seg[1], st_.error, st_.params).encode()
         elif kind == "foreign":
             out += p.Status(seg[1], seg[2], seg[3]).encode()

@@ -40,7 +40,7 @@ if sys.version_info >= (3, 11):
 else:  # Python 3.10: the backport (a dependency there)
     import tomli as tomllib
 
-HYP = dict(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+HYP = settings(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                  HealthCheck.too_slow])
 
 
@@ -114,7 +114,7 @@ WRONG_TYPES = st.sampled_from(["text", True, [1, 2], {"a": 1}, -1e300, 1e300, ma
                                math.inf, -math.inf, 0, -5, 4096])
 
 
-@settings(max_examples=250, **HYP)
+@settings(HYP, max_examples=250)
 @given(cfg=sts.head_configs(), data=st.data(),
        kind=st.sampled_from(["value", "unknown", "delete", "drop_table"]))
 def test_mutated_head_files_are_valid_or_refused_naming_the_key(tmp_path_factory, cfg, data,
@@ -149,7 +149,7 @@ def test_mutated_head_files_are_valid_or_refused_naming_the_key(tmp_path_factory
         assert load_config(again) == loaded
 
 
-@settings(max_examples=200, **HYP)
+@settings(HYP, max_examples=200)
 @given(cfg=sts.head_configs(), cut=st.floats(0.0, 1.0), flips=st.lists(
     st.tuples(st.floats(0.0, 1.0), st.integers(0, 255)), max_size=3))
 def test_truncated_or_damaged_head_files_end_in_a_config_error(tmp_path_factory, cfg, cut,
@@ -223,7 +223,7 @@ def test_each_kind_of_bad_scenario_is_refused_naming_the_key(tmp_path, edit, nam
     assert e.value.key == named and e.value.path == str(path)
 
 
-@settings(max_examples=200, **HYP)
+@settings(HYP, max_examples=200)
 @given(name=st.sampled_from(sorted(bundled_scenarios())), data=st.data(),
        kind=st.sampled_from(["wrong_type", "unknown", "empty_string"]))
 def test_mutated_scenarios_are_refused_naming_the_entry(tmp_path_factory, name, data, kind):
@@ -255,7 +255,7 @@ def test_mutated_scenarios_are_refused_naming_the_entry(tmp_path_factory, name, 
     assert e.value.key in (named, whole), (e.value.key, named, str(e.value))
 
 
-@settings(max_examples=150, **HYP)
+@settings(HYP, max_examples=150)
 @given(name=st.sampled_from(sorted(bundled_scenarios())), cut=st.floats(0.0, 1.0),
        flips=st.lists(st.tuples(st.floats(0.0, 1.0), st.integers(0, 255)), max_size=3))
 def test_truncated_or_damaged_scenarios_end_in_a_scenario_error(tmp_path_factory, name, cut,

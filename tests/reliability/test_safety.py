@@ -33,7 +33,7 @@ from neck_driver.errors import LimitError, NeckError
 from neck_driver.fake import ServoFault
 from neck_driver.neck import Neck
 
-SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow,
+SETTINGS = settings(deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                       HealthCheck.data_too_large])
 
 
@@ -100,7 +100,7 @@ def _apply(neck, r, checker, action):
     return neck
 
 
-@settings(max_examples=600, **SETTINGS)
+@settings(SETTINGS, max_examples=600)
 @given(data=st.data(), cfg=sts.head_configs())
 def test_random_api_calls_never_put_anything_unsafe_on_the_wire(data, cfg):
     with heads.rig(cfg) as r:
@@ -141,7 +141,7 @@ def _policies():
     return policy_names()
 
 
-@settings(max_examples=150, **SETTINGS)
+@settings(SETTINGS, max_examples=150)
 @given(scene=sts.scenes(), cfg=sts.head_configs(profiles=("velocity",)),
        policy=st.sampled_from(_policies()), seed=st.integers(0, 3))
 def test_random_scenes_with_every_policy_are_safe_on_the_wire(scene, cfg, policy, seed):
@@ -162,7 +162,7 @@ def test_random_scenes_with_every_policy_are_safe_on_the_wire(scene, cfg, policy
     assert checker.counts["goals"] > 0
 
 
-@settings(max_examples=30, **SETTINGS)
+@settings(SETTINGS, max_examples=30)
 @given(scene=sts.scenes(), policy=st.sampled_from(_policies()))
 def test_random_scenes_in_a_time_based_profile_are_safe(scene, policy):
     """Time-based goals need the start position, so this one checks live, every tick."""
@@ -230,7 +230,7 @@ def _expected_ok(text, lo, hi):
     return math.isfinite(v) and lo <= v <= hi
 
 
-@settings(max_examples=150, **SETTINGS)
+@settings(SETTINGS, max_examples=150)
 @given(data=st.data(), wait=st.booleans(), as_json=st.booleans())
 def test_random_neck_look_arguments(data, wait, as_json):
     cfg = heads.default_config()
@@ -257,7 +257,7 @@ def _flag_values():
                      st.floats(0.05, 3.0).map(repr), st.integers(-3, 3).map(str))
 
 
-@settings(max_examples=60, **SETTINGS)
+@settings(SETTINGS, max_examples=60)
 @given(scenario=st.sampled_from(["exp1", "exp2_one_table", "exp2_three_tables", "nope",
                                  "exp1.toml", ""]),
        policy=st.one_of(st.sampled_from(_policies()), st.sampled_from(_policies()),

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from wire import WireChecker, check_history  # type: ignore[import-not-found]  # conftest
+from wire import WireChecker, check_history  # conftest
 
 from attention.server import ServerListener
 from attention.trials.scenario_file import bundled_scenarios, load_scenario

@@ -202,8 +202,8 @@ class WireChecker:
                 servo = self._servo(s)
                 servo.alert = False
                 servo.registered = None
-                for reg, value in _RAM_DEFAULTS.items():
-                    self._set(servo, reg, value)
+                for ram_reg, default in _RAM_DEFAULTS.items():
+                    self._set(servo, ram_reg, default)
         elif code == p.FACTORY_RESET:
             for s in targets:
                 servo = self._servo(s)

@@ -15,7 +15,7 @@ _HERE = str(Path(__file__).resolve().parent)
 if _HERE not in sys.path:
     sys.path.insert(0, _HERE)
 
-from kg_replicas import Peer, Relay  # type: ignore[import-not-found]  # noqa: E402
+from kg_replicas import Peer, Relay  # noqa: E402
 
 
 @pytest.fixture

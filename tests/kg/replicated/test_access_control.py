@@ -17,7 +17,7 @@ import subprocess
 import time
 
 import pytest
-from kg_replicas import converge, endpoint, free_port  # type: ignore[import-not-found]
+from kg_replicas import converge, endpoint, free_port
 
 from kg.replicated import write_acl
 

@@ -15,7 +15,7 @@ import sys
 import time
 
 import pytest
-from kg_replicas import HERE, ROOT, endpoint, free_port  # type: ignore[import-not-found]
+from kg_replicas import HERE, ROOT, endpoint, free_port
 
 
 @pytest.fixture

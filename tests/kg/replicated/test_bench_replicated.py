@@ -5,7 +5,7 @@ from __future__ import annotations
 import importlib.util
 import json
 
-from kg_replicas import ROOT  # type: ignore[import-not-found]
+from kg_replicas import ROOT
 
 BENCH = ROOT / "tools" / "bench_replicated.py"
 

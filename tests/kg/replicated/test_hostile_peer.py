@@ -22,7 +22,7 @@ from contextlib import contextmanager
 
 import pytest
 import zenoh
-from kg_replicas import ROOT, endpoint, free_port  # type: ignore[import-not-found]
+from kg_replicas import ROOT, endpoint, free_port
 
 from kg.replicated import ReplicaFailed, ReplicatedGraph
 from neck_cli.main import main

@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
-from kg_replicas import ROOT, endpoint, free_port  # type: ignore[import-not-found]
+from kg_replicas import ROOT, endpoint, free_port
 
 from neck_cli.main import main
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import time
 
-from kg_replicas import converge, endpoint, free_port  # type: ignore[import-not-found]
+from kg_replicas import converge, endpoint, free_port
 
 
 def start_mesh(peers, n=3, *extra):

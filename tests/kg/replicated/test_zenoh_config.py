@@ -12,7 +12,7 @@ import json
 import time
 
 import pytest
-from kg_replicas import endpoint, free_port  # type: ignore[import-not-found]
+from kg_replicas import endpoint, free_port
 
 from kg import InvalidValue
 from kg.replicated import ReplicatedGraph
