@@ -1,0 +1,115 @@
+"""``want_see`` edges that give no attention point, said out loud.
+
+A ``want_see`` from a robot to a node of a type no client handles (``door``, or ``Person``
+for ``person``: types are exact), or to a node whose frame has no transform to that robot,
+yields no point. :class:`IgnoredTargets` watches the graph for such edges, logs a warning
+once per node (naming it, its type and the known types, or the missing transform) and
+keeps the list the run's summary reports as ``ignored`` (``node``, ``type``, ``reason``):
+every node that was ignored and never got points during the run. It only watches: the
+clients decide what gets points.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Sequence
+from typing import Any
+
+from .clients import ROBOT_TYPE, WANT_SEE
+
+__all__ = ["IgnoredTargets", "UNKNOWN_TYPE", "NO_TRANSFORM"]
+
+logger = logging.getLogger("attention.clients")
+
+UNKNOWN_TYPE = "unknown type"
+NO_TRANSFORM = "no transform to the robot"
+
+
+class IgnoredTargets:
+    """The ``want_see`` targets of ``graph`` that no client of ``types`` turns into points."""
+
+    def __init__(self, graph: Any, types: Sequence[str]):
+        self.graph = graph
+        self.types = tuple(sorted(types))
+        self._lock = threading.RLock()
+        self._now: dict[str, dict[str, str]] = {}       # node -> entry, ignored at present
+        self._ever: dict[str, dict[str, str]] = {}      # node -> first entry
+        self._served: set[str] = set()                  # got points at some time
+        self._subs = [
+            graph.subscribe(self._on_node, kind="node"),
+            graph.subscribe(self._on_transform, kind="transform", action=("added", "removed")),
+            graph.subscribe(self._on_want, kind="text", content=WANT_SEE, replay=True),
+        ]
+
+    # Each event rechecks only the targets it can change: a want_see or a node its own,
+    # a transform appearing or going every target (rare next to the others).
+
+    def _on_want(self, event: Any) -> None:
+        with self._lock:
+            self._check(event.edge.target)
+
+    def _on_node(self, event: Any) -> None:
+        with self._lock:
+            self._check(event.node.id)
+
+    def _on_transform(self, event: Any) -> None:
+        with self._lock:
+            for target in sorted(set(self._now) | self._served):
+                self._check(target)
+
+    def _robots(self, target: str) -> list[str]:
+        """The robot nodes with a want_see to ``target``."""
+        g = self.graph
+        if not g.has_node(target):
+            return []
+        out = []
+        for e in g.edges(target=target, kind="text", content=WANT_SEE):
+            try:
+                if g.get_node(e.source).type == ROBOT_TYPE:
+                    out.append(e.source)
+            except KeyError:
+                continue
+        return out
+
+    def _check(self, target: str) -> None:
+        self._now.pop(target, None)
+        robots = self._robots(target)
+        if not robots:
+            return
+        g = self.graph
+        node_type = g.get_node(target).type
+        if node_type not in self.types:
+            near = [t for t in self.types if t.lower() == node_type.lower()]
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            entry = {"node": target, "type": node_type,
+                     "reason": f"{UNKNOWN_TYPE} (known: {', '.join(self.types)}){hint}"}
+        elif not any(g.can_transform(target, robot) for robot in robots):
+            entry = {"node": target, "type": node_type,
+                     "reason": f"{NO_TRANSFORM} {robots[0]!r}"}
+        else:
+            self._served.add(target)
+            return
+        self._now[target] = entry
+        if target not in self._ever:
+            self._ever[target] = entry
+            logger.warning("want_see %r -> %r (type %r) gives no point: %s", robots[0],
+                           target, node_type, entry["reason"])
+
+    @property
+    def ignored(self) -> list[dict[str, str]]:
+        """Every node ignored during the run that never got points (first reason)."""
+        with self._lock:
+            return [dict(e) for node, e in sorted(self._ever.items())
+                    if node not in self._served]
+
+    @property
+    def current(self) -> dict[str, dict[str, str]]:
+        """The nodes ignored at present."""
+        with self._lock:
+            return {k: dict(v) for k, v in self._now.items()}
+
+    def close(self) -> None:
+        for sub in self._subs:
+            sub.unsubscribe()
+        self._subs = []
