@@ -16,7 +16,7 @@ import threading
 from collections.abc import Sequence
 from typing import Any
 
-from .clients import ROBOT_TYPE, WANT_SEE
+from .clients import WANT_SEE, robots_wanting
 
 __all__ = ["IgnoredTargets", "UNKNOWN_TYPE", "NO_TRANSFORM"]
 
@@ -58,23 +58,9 @@ class IgnoredTargets:
             for target in sorted(set(self._now) | self._served):
                 self._check(target)
 
-    def _robots(self, target: str) -> list[str]:
-        """The robot nodes with a want_see to ``target``."""
-        g = self.graph
-        if not g.has_node(target):
-            return []
-        out = []
-        for e in g.edges(target=target, kind="text", content=WANT_SEE):
-            try:
-                if g.get_node(e.source).type == ROBOT_TYPE:
-                    out.append(e.source)
-            except KeyError:
-                continue
-        return out
-
     def _check(self, target: str) -> None:
         self._now.pop(target, None)
-        robots = self._robots(target)
+        robots = robots_wanting(self.graph, target)
         if not robots:
             return
         g = self.graph

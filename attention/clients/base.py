@@ -24,7 +24,8 @@ from typing import Any, ClassVar, cast
 from ..points import XYZ, AttentionPoint, PointSink, make_points
 from ..registry import Registry
 
-__all__ = ["AttentionClient", "CLIENTS", "register_client", "make_clients", "WANT_SEE", "ROBOT_TYPE"]
+__all__ = ["AttentionClient", "CLIENTS", "register_client", "make_clients", "WANT_SEE", "ROBOT_TYPE",
+           "robots_wanting"]
 
 WANT_SEE = "want_see"
 ROBOT_TYPE = "robot"
@@ -36,6 +37,20 @@ def _xyzs(points: Sequence[Sequence[float]]) -> list[XYZ]:
     # The point records check the length when they are made.
     return [cast(XYZ, tuple(map(float, p))) for p in points]
 
+
+
+def robots_wanting(graph: Any, target: str) -> list[str]:
+    """The robot nodes (type ``robot``) with a ``want_see`` edge to ``target``."""
+    if not graph.has_node(target):
+        return []
+    out = []
+    for e in graph.edges(target=target, kind="text", content=WANT_SEE):
+        try:
+            if graph.get_node(e.source).type == ROBOT_TYPE:
+                out.append(e.source)
+        except KeyError:     # the source went while we looked
+            continue
+    return out
 
 class AttentionClient:
     """Keeps the points of every active instance of ``type_name`` in a sink."""
@@ -127,19 +142,6 @@ class AttentionClient:
             self._wanted.discard(event.node.id)
             self._refresh(event.node.id)
 
-    def _robots_wanting(self, instance: str) -> list[str]:
-        g = self.graph
-        if not g.has_node(instance):
-            return []
-        out = []
-        for e in g.edges(target=instance, kind="text", content=WANT_SEE):
-            try:
-                if g.get_node(e.source).type == ROBOT_TYPE:
-                    out.append(e.source)
-            except KeyError:
-                continue
-        return out
-
     def should_be_active(self, instance: str) -> bool:
         g = self.graph
         try:
@@ -147,11 +149,11 @@ class AttentionClient:
                 return False
         except KeyError:
             return False
-        return any(g.can_transform(instance, robot) for robot in self._robots_wanting(instance))
+        return any(g.can_transform(instance, robot) for robot in robots_wanting(g, instance))
 
     def _refresh(self, instance: str) -> None:
         want = self.should_be_active(instance)
-        if not want and not self._robots_wanting(instance):
+        if not want and not robots_wanting(self.graph, instance):
             self._wanted.discard(instance)
         if want and instance not in self.active:
             stamp = self.clock.now() if self.clock is not None else 0.0

@@ -126,6 +126,15 @@ class SearchState:
     nodes: int = 0
     aborted: bool = False
 
+    def spend(self, budget: int) -> bool:
+        """Count one node; False once the search was stopped or has used ``budget`` nodes."""
+        if self.aborted:
+            return False
+        self.nodes += 1
+        if self.nodes > budget:
+            self.aborted = True
+        return not self.aborted
+
 
 def solve_set_cover(sets: Sequence[int], universe: int, *, node_budget: int = 20000
                     ) -> CoverResult:
@@ -155,11 +164,7 @@ def solve_set_cover(sets: Sequence[int], universe: int, *, node_budget: int = 20
     state = SearchState(list(best))
 
     def search(uncovered: int, chosen: list[int]) -> None:
-        if state.aborted:
-            return
-        state.nodes += 1
-        if state.nodes > node_budget:
-            state.aborted = True
+        if not state.spend(node_budget):
             return
         if not uncovered:
             if len(chosen) < len(state.best):
@@ -225,11 +230,7 @@ def enumerate_covers(sets: Sequence[int], universe: int, *, size: int, extra: in
         return True
 
     def search(uncovered: int, chosen: list[int], forbidden: set[int]) -> None:
-        if state.aborted:
-            return
-        state.nodes += 1
-        if state.nodes > node_budget:
-            state.aborted = True
+        if not state.spend(node_budget):
             return
         if not uncovered:
             if irredundant(chosen):

@@ -35,6 +35,7 @@ import numpy as np
 from ..kinematics import HeadModel
 from ..movetime import MoveTimeModel
 from ..planning import ProfileMetric, probe_extents
+from ..planning.bound import mst_cost
 from ..planning.candidates import held_matrix, maximal_rows, unique_rows
 from ..planning.fixations import _masks
 from ..planning.setcover import enumerate_covers, solve_set_cover
@@ -194,7 +195,7 @@ def search_schedules(head: HeadModel, model: MoveTimeModel, ids: Sequence[str],
         opts = [options[c] for c in cov]
         w = np.array([[metric.matrix(a, b).min() if i != j else 0.0
                        for j, b in enumerate(opts)] for i, a in enumerate(opts)])
-        ranked_bounds.append((_mst(w) + len(cov) * dwell, cov))
+        ranked_bounds.append((mst_cost(w) + len(cov) * dwell, cov))
     ranked_bounds.sort(key=lambda x: x[0])
     found: list[Schedule] = []
     for lb, cov in ranked_bounds:
@@ -214,20 +215,6 @@ def search_schedules(head: HeadModel, model: MoveTimeModel, ids: Sequence[str],
     return found, k_min, len(all_covers)
 
 
-def _mst(W: np.ndarray) -> float:
-    k = len(W)
-    if k <= 1:
-        return 0.0
-    inside = np.zeros(k, dtype=bool)
-    inside[0] = True
-    best = W[0].astype(float).copy()
-    total = 0.0
-    for _ in range(k - 1):
-        j = int(np.argmin(np.where(inside, np.inf, best)))
-        total += best[j]
-        inside[j] = True
-        best = np.minimum(best, W[j])
-    return float(total)
 
 
 def oracle(scenario: Any, *, duration: float | None = None, dwell: float = 1.0,
