@@ -100,11 +100,12 @@ import numpy as np
 from .candidates import CLIQUE_LIMIT, components, maximal_rows, unique_rows
 from .fixations import _masks, clique_candidates
 from .fovea import as_limits, boxes_overlap, pose_boxes
-from .setcover import SearchState, solve_set_cover
+from .graphs import greedy_independent, max_independent_set, one_tree_bound
+from .setcover import solve_set_cover
 from .tour import all_pairs_paths, held_karp
 
-__all__ = ["LowerBound", "NOTE", "POINT_LIMIT", "WALK_LIMIT", "lower_bound", "one_tree_bound",
-           "mst_cost", "region_times", "max_independent_set", "walk_bound"]
+__all__ = ["LowerBound", "NOTE", "POINT_LIMIT", "WALK_LIMIT", "lower_bound", "region_times",
+           "walk_bound"]
 
 #: Most members of a walk set Q (exact all-pairs paths: 2^k k^3).
 WALK_LIMIT = 10
@@ -146,115 +147,12 @@ def region_times(lo: np.ndarray, hi: np.ndarray, metric) -> tuple[np.ndarray, np
     return np.where(compat, 0.0, w), compat
 
 
-def mst_cost(W: np.ndarray) -> float:
-    """Prim's minimum spanning tree weight of a symmetric matrix."""
-    k = len(W)
-    if k <= 1:
-        return 0.0
-    inside = np.zeros(k, dtype=bool)
-    inside[0] = True
-    best = W[0].astype(float).copy()
-    total = 0.0
-    for _ in range(k - 1):
-        j = int(np.argmin(np.where(inside, np.inf, best)))
-        total += best[j]
-        inside[j] = True
-        best = np.minimum(best, W[j])
-    return float(total)
-
-
-def _one_tree(W: np.ndarray) -> tuple[float, np.ndarray]:
-    k = len(W)
-    sub = W[1:, 1:]
-    deg = np.zeros(k)
-    inside = np.zeros(k - 1, dtype=bool)
-    inside[0] = True
-    best = sub[0].copy()
-    parent = np.zeros(k - 1, dtype=int)
-    total = 0.0
-    for _ in range(k - 2):
-        j = int(np.argmin(np.where(inside, np.inf, best)))
-        total += best[j]
-        deg[j + 1] += 1
-        deg[parent[j] + 1] += 1
-        inside[j] = True
-        closer = sub[j] < best
-        parent = np.where(closer, j, parent)
-        best = np.minimum(best, sub[j])
-    two = np.argsort(W[0, 1:])[:2] + 1
-    total += W[0, two].sum()
-    deg[0] = 2
-    deg[two] += 1
-    return float(total), deg
-
-
-def one_tree_bound(W: np.ndarray, iterations: int = 60) -> float:
-    """Held-Karp Lagrangian 1-tree lower bound on the shortest Hamiltonian cycle of a
-    symmetric W (valid for any multipliers; subgradient steps improve it)."""
-    k = len(W)
-    if k <= 2:
-        return float(2 * W[0, 1]) if k == 2 else 0.0
-    pi = np.zeros(k)
-    scale = float(np.mean(W)) or 1.0
-    step = 0.1 * scale
-    best = 0.0
-    for _ in range(iterations):
-        cost, deg = _one_tree(W + pi[:, None] + pi[None, :])
-        best = max(best, cost - 2.0 * pi.sum())
-        g = deg - 2.0
-        if not g.any():
-            break
-        pi += step * g
-        step *= 0.92
-    return best
-
-
-def max_independent_set(compat: np.ndarray, node_budget: int = 20000) -> tuple[list[int], bool]:
-    """Maximum set of pairwise incompatible points (bitmask branch and bound)."""
-    n = len(compat)
-    adj = [sum(1 << int(j) for j in np.flatnonzero(compat[i]) if j != i) for i in range(n)]
-    order = np.argsort(compat.sum(axis=1), kind="stable")
-    best = _greedy_independent(compat, order)
-    state = SearchState(list(best))
-
-    def search(cand: int, cur: list[int]) -> None:
-        state.nodes += 1
-        if state.nodes > node_budget:
-            state.aborted = True
-        if state.aborted:
-            return
-        if len(cur) + cand.bit_count() <= len(state.best):
-            return
-        if not cand:
-            state.best = list(cur)
-            return
-        v = (cand & -cand).bit_length() - 1
-        cur.append(v)
-        search(cand & ~adj[v] & ~(1 << v), cur)
-        cur.pop()
-        if adj[v] & cand:               # excluding v only helps if it has a neighbour left
-            search(cand & ~(1 << v), cur)
-
-    search((1 << n) - 1, [])
-    return sorted(state.best), not state.aborted
-
-
-def _greedy_independent(compat: np.ndarray, order) -> list[int]:
-    free = np.ones(len(compat), dtype=bool)
-    out = []
-    for i in order:
-        if free[i]:
-            out.append(int(i))
-            free &= ~compat[i]
-    return sorted(out)
-
-
 def _cover_lower_bound(lo, hi, compat, node_budget: int) -> int:
     total = 0
     for comp in components(lo, hi):
         if len(comp) > CLIQUE_LIMIT:      # big: pairwise incompatible points each need one
             sub = compat[np.ix_(comp, comp)]
-            total += len(_greedy_independent(sub, np.argsort(sub.sum(axis=1), kind="stable")))
+            total += len(greedy_independent(sub, np.argsort(sub.sum(axis=1), kind="stable")))
             continue
         member, _ = clique_candidates(lo[comp], hi[comp])
         res = solve_set_cover(_masks(member), len(comp), node_budget=node_budget)
@@ -431,11 +329,11 @@ def lower_bound(targets, extents, metric, dwell: float, *, limits=None, velociti
         def box_of(rows: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
             return group_box([int(keep[r]) for r in rows])
     candidates = {tuple(max_independent_set(compat, node_budget)[0])}
-    candidates.add(tuple(_greedy_independent(compat, np.argsort(compat.sum(axis=1),
+    candidates.add(tuple(greedy_independent(compat, np.argsort(compat.sum(axis=1),
                                                                 kind="stable"))))
     rng = np.random.default_rng(seed)
     for _ in range(tries):
-        candidates.add(tuple(_greedy_independent(compat, rng.permutation(n))))
+        candidates.add(tuple(greedy_independent(compat, rng.permutation(n))))
     # Any cover needs a pose per member of an independent set, so K >= |S| too.
     K = max(K, max(len(S) for S in candidates))
     best: LowerBound | None = None

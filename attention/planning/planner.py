@@ -25,6 +25,7 @@ from .fixations import plan_fixations
 from .fovea import Covers, as_limits, pose_boxes
 from .metric import move_time_matrix
 from .plan import Fixation, Plan, Target
+from .rebuild import follow_old_tour, point_changes
 from .repair import (
     Fix,
     best_absorb,
@@ -38,7 +39,6 @@ from .slide import slide_poses
 from .tour import (
     cheapest_insertion,
     cycle_cost,
-    direction_vote,
     improve,
     legs,
     orient_like,
@@ -137,24 +137,10 @@ class CoveragePlanner:
         if rebuild or self._plan is None:
             self._rebuild()
         else:
-            old_index = {pid: i for i, pid in enumerate(old_ids)}
-            now, before, added = [], [], []
-            for i, pid in enumerate(ids):
-                j = old_index.get(pid)
-                if j is None:
-                    added.append(pid)
-                else:
-                    now.append(i)
-                    before.append(j)
-            moved = []
-            if now:
-                change = np.maximum(np.abs(old_targets[before] - targets[now]),
-                                    np.abs(old_ext[before] - ext[now])).max(axis=1)
-                moved = [ids[now[r]] for r in np.flatnonzero(change > self.pose_tol)]
-            removed = ([pid for pid in old_ids if pid not in self._index]
-                       if len(now) < len(old_ids) else [])
+            removed, added, moved = point_changes(old_ids, old_targets, old_ext, ids, targets,
+                                                  ext, self.pose_tol)
             if removed or added or moved:
-                self._repair(set(removed), added, set(moved))
+                self._repair(removed, added, moved)
                 self._plan = self._make_plan(rebuilt=False)
         assert self._plan is not None
         return self._plan
@@ -203,25 +189,8 @@ class CoveragePlanner:
             self._cursor.last = None
             self._plan = self._make_plan(rebuilt=True)
             return
-        # Orient like the old tour, judged by where each new fixation's points used to be.
-        old_rank = {}
-        for r, k in enumerate(old_tour):
-            for i in old_fixes[k].ids:
-                old_rank[i] = r
-        ranks = []
-        for k in order:
-            rs = [old_rank[self._ids[i]] for i in fixes[k].members if self._ids[i] in old_rank]
-            if rs:
-                ranks.append(int(np.median(rs)))
-        if direction_vote(ranks, len(old_tour)) < 0:
-            self._tour = order = order[::-1]
-        # The cursor resumes at the new fixation holding most of the last one's points.
-        self._cursor.last = None
-        if old_last is not None and old_last in old_fixes:
-            last_ids = set(old_fixes[old_last].ids)
-            score = [sum(self._ids[i] in last_ids for i in fixes[k].members) for k in order]
-            if max(score) > 0:
-                self._cursor.last = order[int(np.argmax(score))]
+        self._tour, self._cursor.last = follow_old_tour(old_tour, old_fixes, old_last, fixes,
+                                                        order, self._ids)
         self._plan = self._make_plan(rebuilt=True)
 
     def _toured(self, fs) -> tuple[dict[int, Fix], list[int]]:

@@ -35,9 +35,9 @@ import numpy as np
 from ..kinematics import HeadModel
 from ..movetime import MoveTimeModel
 from ..planning import ProfileMetric, probe_extents
-from ..planning.bound import mst_cost
 from ..planning.candidates import held_matrix, maximal_rows, unique_rows
 from ..planning.fixations import _masks
+from ..planning.graphs import mst_cost
 from ..planning.setcover import enumerate_covers, solve_set_cover
 from ..policies import Context, Decision, HeadState, PointView, Policy
 from ..sight import sight

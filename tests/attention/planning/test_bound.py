@@ -17,9 +17,9 @@ from attention.planning import (
     held_karp_path,
     lower_bound,
 )
-from attention.planning.bound import max_independent_set, mst_cost, one_tree_bound
 from attention.planning.fixations import clique_candidates
 from attention.planning.fovea import pose_boxes
+from attention.planning.graphs import max_independent_set, mst_cost, one_tree_bound
 
 METRIC = ProfileMetric(2.0, 8.0, 2.0, 8.0)
 

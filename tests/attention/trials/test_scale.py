@@ -13,8 +13,9 @@ import pytest
 
 from attention.kinematics import HeadModel
 from attention.planning import ProfileMetric, lower_bound, plan_fixations
-from attention.planning.bound import POINT_LIMIT, max_independent_set
+from attention.planning.bound import POINT_LIMIT
 from attention.planning.candidates import CLIQUE_LIMIT
+from attention.planning.graphs import max_independent_set
 from attention.trials.random_scenes import random_scene
 from attention.trials.scenario_file import (
     MAX_CLIENT_POINTS,
