@@ -1,6 +1,6 @@
 """``neck simulate``: run an attention scenario on the emulated head in simulated time.
 
-    neck simulate SCENARIO [--policy NAME[,NAME...]] [--duration S] [--seed N] [--json]
+    neck simulate SCENARIO [--policy NAME[,NAME...]] [--duration S] [--json]
                   [--plot DIR] [--record PATH] [--view [MODE] [--speed X]]
 
 SCENARIO is a scenario file or a bundled scene's name; the ``--policy`` names come from
@@ -8,7 +8,9 @@ the policy registry, several separated by commas (one trial each, one summary ea
 ``--json`` one JSON object a line). ``--plot DIR`` draws the demo's figures for the scene
 and these policies into DIR. ``--record`` and ``--view`` (one policy) record the trial
 and show it live (:mod:`neck_cli.capture`); ``--speed`` paces it for the view. A bad
-scenario or argument, or a missing optional extra, exits 2 before anything runs.
+scenario or argument, or a missing optional extra, exits 2 before anything runs. There
+is no seed: a trial is deterministic (simulated clock, no noise, ties broken by arrival
+order), so a seed would change nothing.
 """
 
 from __future__ import annotations
@@ -41,8 +43,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         f"{', '.join(policy_names())} (default: paper)")
     p.add_argument("--duration", type=float, metavar="S",
                    help="simulated seconds (default: the scenario's duration)")
-    p.add_argument("--seed", type=int, default=0, metavar="N",
-                   help="seed of the emulator and the policy's random generator (default 0)")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object (one a line for several policies)")
     p.add_argument("--plot", metavar="DIR",
@@ -82,10 +82,6 @@ def run_simulate(args: argparse.Namespace) -> int:
         print(f"neck simulate: --duration must be a positive number of seconds, "
               f"got {args.duration}", file=sys.stderr)
         return EXIT_USAGE
-    if args.seed < 0:  # numpy's generators take non-negative seeds only
-        print(f"neck simulate: --seed must be a non-negative integer, got {args.seed}",
-              file=sys.stderr)
-        return EXIT_USAGE
     problem = check_capture(args)
     if problem is None and len(args.policy) > 1 and (args.record or args.view):
         problem = "--record and --view follow one trial: give one --policy"
@@ -123,7 +119,7 @@ def run_simulate(args: argparse.Namespace) -> int:
         from attention.trials.figures import write_figures
 
         results = results_for(runs, {scenario.name: scene_picture(scenario)}, dwell=1.0,
-                              seed=args.seed)
+                              seed=0)
         for path in write_figures(results, args.plot):
             print(f"neck simulate: wrote {path}", file=sys.stderr)
     return code
@@ -157,7 +153,7 @@ def _trial(args: argparse.Namespace, scenario: Any, policy: str) -> tuple[Any, A
 
         config = scenario.head_config()
         capture = Capture(args, "simulate", config, simulated=True, now=SimClock().now(),
-                          start=start_data(scenario, policy, args.seed, 1.0, 0.025, 0.05,
+                          start=start_data(scenario, policy, 0, 1.0, 0.025, 0.05,
                                            args.duration or scenario.duration,
                                            picture=scene_picture(scenario)))
         from recording.attention_feed import ScenarioWatch
@@ -167,7 +163,7 @@ def _trial(args: argparse.Namespace, scenario: Any, policy: str) -> tuple[Any, A
         pacer = capture.pacer(args.speed)
         if pacer is not None:
             hooks.append(pacer)
-    result = simulate(scenario, policy_obj, duration=args.duration, seed=args.seed,
+    result = simulate(scenario, policy_obj, duration=args.duration,
                       record_timeline=args.plot is not None, reporters=summary_reporters(),
                       listeners=listeners, hooks=hooks)
     return result, policy_obj, capture
@@ -221,12 +217,18 @@ def format_summary(s: dict) -> str:
         f"  time with a point in fovea  {100 * s['fovea_fraction']:.1f} %",
         f"  neck rotation               {s['rotation_rad']:.1f} rad",
     ]
+    track = s.get("tracking_error_rad")
+    if track is not None:
+        lines.append(f"  tracking error (moving)     mean {track['mean']:.3f}  "
+                     f"max {track['max']:.3f} rad")
     if s.get("lower_bound_s") is not None:
         ratio = s.get("bound_ratio")  # null for a bound of 0 s (one point, say)
         lines.append(f"  lower bound of max (dwell)  {s['lower_bound_s']:.2f} s  "
                      f"(max / bound {'-' if ratio is None else f'{ratio:.2f}'})")
     if s["unreachable"]:
         lines.append(f"  unreachable points          {', '.join(s['unreachable'])}")
+    for e in s.get("ignored", []):
+        lines.append(f"  ignored want_see            {e['node']} ({e['type']}): {e['reason']}")
     if s.get("watchdog"):
         lines.append(f"  watchdog (head late)        {s['watchdog']}")
     return "\n".join(lines)

@@ -25,6 +25,7 @@ from .fixations import plan_fixations
 from .fovea import Covers, as_limits, pose_boxes
 from .metric import move_time_matrix
 from .plan import Fixation, Plan, Target
+from .rebuild import follow_old_tour, point_changes
 from .repair import (
     Fix,
     best_absorb,
@@ -35,7 +36,14 @@ from .repair import (
     try_dissolve,
 )
 from .slide import slide_poses
-from .tour import cheapest_insertion, direction_vote, improve, legs, orient_like, solve_tour
+from .tour import (
+    cheapest_insertion,
+    cycle_cost,
+    improve,
+    legs,
+    orient_like,
+    solve_tour,
+)
 
 __all__ = ["CoveragePlanner", "Fixation", "Plan", "Target"]
 
@@ -51,11 +59,14 @@ class CoveragePlanner:
     time when aiming at moving points (e.g. dwell / 2 to centre them mid-dwell); slack: how
     far (0..1 of the free half-width) a fixation may slide off the centre of its points'
     common box towards its tour neighbours (`slide.py`): 0 keeps every point as central as
-    possible, larger values trade that margin for shorter moves."""
+    possible, larger values trade that margin for shorter moves; alternatives: how many
+    other covers (of the minimum size and one more) a full build tours before keeping the
+    one with the shortest cycle."""
 
     def __init__(self, metric, dwell: float = 1.0, *, fovea=None, limits=None,
                  exact_tour: int = 9, improve_moves: int = 8, node_budget: int = 4000,
-                 lead_s: float = 0.0, pose_tol: float = 1e-9, slack: float = 0.0) -> None:
+                 lead_s: float = 0.0, pose_tol: float = 1e-9, slack: float = 0.0,
+                 alternatives: int = 12) -> None:
         if not dwell >= 0:
             raise ValueError("dwell must be >= 0")
         self.metric = metric
@@ -70,6 +81,8 @@ class CoveragePlanner:
         if not 0.0 <= slack <= 1.0:
             raise ValueError("slack must be in [0, 1]")
         self.slack = float(slack)
+        self.alternatives = int(alternatives)
+        self.optimal = True            # the latest build's cover was proven minimum
         self._ids: list[str] = []
         self._index: dict[str, int] = {}
         self._targets = np.zeros((0, 2))
@@ -124,24 +137,10 @@ class CoveragePlanner:
         if rebuild or self._plan is None:
             self._rebuild()
         else:
-            old_index = {pid: i for i, pid in enumerate(old_ids)}
-            now, before, added = [], [], []
-            for i, pid in enumerate(ids):
-                j = old_index.get(pid)
-                if j is None:
-                    added.append(pid)
-                else:
-                    now.append(i)
-                    before.append(j)
-            moved = []
-            if now:
-                change = np.maximum(np.abs(old_targets[before] - targets[now]),
-                                    np.abs(old_ext[before] - ext[now])).max(axis=1)
-                moved = [ids[now[r]] for r in np.flatnonzero(change > self.pose_tol)]
-            removed = ([pid for pid in old_ids if pid not in self._index]
-                       if len(now) < len(old_ids) else [])
+            removed, added, moved = point_changes(old_ids, old_targets, old_ext, ids, targets,
+                                                  ext, self.pose_tol)
             if removed or added or moved:
-                self._repair(set(removed), added, set(moved))
+                self._repair(removed, added, moved)
                 self._plan = self._make_plan(rebuilt=False)
         assert self._plan is not None
         return self._plan
@@ -149,6 +148,12 @@ class CoveragePlanner:
     @property
     def plan(self) -> Plan | None:
         return self._plan
+
+    def common_box(self, point_ids: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi): the common box of these points' pose boxes (where a fixation holding
+        them all may sit), from the latest update."""
+        rows = [self._index[pid] for pid in point_ids]
+        return self._lo[rows].max(axis=0), self._hi[rows].min(axis=0)
 
     @property
     def _cov(self) -> Covers:
@@ -163,45 +168,48 @@ class CoveragePlanner:
     def _rebuild(self) -> None:
         old_tour, old_fixes, old_last = self._tour, self._fixes, self._cursor.last
         fs = plan_fixations(self._targets, self._cov, self._extents, self.limits,
-                            node_budget=self.node_budget)
+                            node_budget=self.node_budget, alternatives=self.alternatives)
         self._unreachable = {self._ids[i] for i in fs.unreachable}
+        self.optimal = fs.optimal
+        # Cover and tour together: every cover offered is toured (and slid), the one with
+        # the shortest cycle - legs plus a dwell per fixation - is kept.
+        best: tuple[float, dict[int, Fix], list[int]] | None = None
+        for option in (fs, *fs.alternatives):
+            fixes, order = self._toured(option)
+            P = np.array([fixes[k].pose for k in order]).reshape(-1, 2)
+            cost = (cycle_cost(self._mm(P, P), np.arange(len(order))) if len(order) > 1
+                    else 0.0) + len(order) * self.dwell
+            if best is None or cost < best[0] - 1e-9:
+                best = (cost, fixes, order)
+        assert best is not None
+        _, fixes, order = best
+        self._fixes, self._tour = fixes, order
+        self._cursor.keep_only(self._ids)
+        if not old_tour or not order:
+            self._cursor.last = None
+            self._plan = self._make_plan(rebuilt=True)
+            return
+        self._tour, self._cursor.last = follow_old_tour(old_tour, old_fixes, old_last, fixes,
+                                                        order, self._ids)
+        self._plan = self._make_plan(rebuilt=True)
+
+    def _toured(self, fs) -> tuple[dict[int, Fix], list[int]]:
+        """Fixations of one cover with their tour (slid towards their neighbours)."""
         fixes = {}
         for pose, mem in zip(fs.poses, fs.members):
             fixes[self._new_key()] = Fix(np.array(pose, dtype=float), [int(i) for i in mem])
         keys = list(fixes)
         order = [keys[i] for i in solve_tour(self._mm(fs.poses, fs.poses),
                                              exact_limit=self.exact_tour)] if keys else []
-        self._fixes, self._tour = fixes, order
         if self.slack > 0 and len(order) > 1:
+            saved = self._fixes, self._tour
+            self._fixes, self._tour = fixes, order
             self._slide(passes=3)
             P = self._tour_poses()
             t = improve(self._mm(P, P), np.arange(len(order)))
-            self._tour = order = [order[i] for i in t]
-        self._cursor.keep_only(self._ids)
-        if not old_tour or not order:
-            self._cursor.last = None
-            self._plan = self._make_plan(rebuilt=True)
-            return
-        # Orient like the old tour, judged by where each new fixation's points used to be.
-        old_rank = {}
-        for r, k in enumerate(old_tour):
-            for i in old_fixes[k].ids:
-                old_rank[i] = r
-        ranks = []
-        for k in order:
-            rs = [old_rank[self._ids[i]] for i in fixes[k].members if self._ids[i] in old_rank]
-            if rs:
-                ranks.append(int(np.median(rs)))
-        if direction_vote(ranks, len(old_tour)) < 0:
-            self._tour = order = order[::-1]
-        # The cursor resumes at the new fixation holding most of the last one's points.
-        self._cursor.last = None
-        if old_last is not None and old_last in old_fixes:
-            last_ids = set(old_fixes[old_last].ids)
-            score = [sum(self._ids[i] in last_ids for i in fixes[k].members) for k in order]
-            if max(score) > 0:
-                self._cursor.last = order[int(np.argmax(score))]
-        self._plan = self._make_plan(rebuilt=True)
+            order = [order[i] for i in t]
+            self._fixes, self._tour = saved
+        return fixes, order
 
     def _repair(self, removed: set, added: list[str], moved: set) -> None:
         idx = self._index

@@ -41,8 +41,10 @@ from .intake import PointIntake
 from .listeners import ServerListener, emit
 from .mover import Mover
 from .positions import PointPositions
+from .pursuit import Pursuit
 from .reach import Reach
 from .reader import HeadReader
+from .seen import FoveaSeen
 from .store import PointStore
 from .ticker import Deadline, Ticker
 from .view import ViewBuilder
@@ -57,7 +59,8 @@ class AttentionServer:
     joints are within ``arrive_tolerance`` rad and slower than ``settle_velocity`` rad/s,
     and is given up after ``watchdog_s`` (or ``watchdog_factor`` of its predicted time);
     with no points the head goes to ``rest`` (``"config"``: the head file's) and waits
-    ``idle_s``. ``faults`` is the fault policy, ``listeners`` the first hooks.
+    ``idle_s``. ``faults`` is the fault policy, ``listeners`` the first hooks; with
+    ``pursuit`` the head follows moving targets (:mod:`.pursuit`).
     """
 
     def __init__(self, graph: Any, neck: Head, *, config: Any = None,
@@ -66,7 +69,7 @@ class AttentionServer:
                  settle_velocity: float = 0.05, watchdog_s: float = 0.5,
                  watchdog_factor: float = 0.5, idle_s: float = 0.1, rest: Any = "config",
                  seed: int = 0, listeners: Sequence[ServerListener] = (),
-                 faults: FaultPolicy | None = None):
+                 faults: FaultPolicy | None = None, pursuit: bool = True):
         config = config if config is not None else neck.config
         if not (dwell >= 0 and tick > 0 and idle_s > 0):
             raise ValueError("dwell must be >= 0, tick and idle_s > 0")
@@ -87,7 +90,6 @@ class AttentionServer:
         self.cycles = 0
         self.faults = FaultMonitor(faults)
         self.store = PointStore()
-        self._collect: set[str] | None = None     # points seen during a fixation
         self._pending: Decision | None = None      # the decision a fault interrupted
         self._ticker = Ticker(self.clock, self.tick, self._on_tick)
         self._reach = Reach(self.store, self._emit)
@@ -109,6 +111,9 @@ class AttentionServer:
         # Last: it subscribes to the graph's transform events (closed by close()).
         self._positions = PointPositions(graph, robot, self.store)
         self._views = ViewBuilder(self.store, self._positions, self.head, self._reach)
+        self._seen = FoveaSeen(self.store, self._positions, self._reader, self.head)
+        self._pursuit = Pursuit(neck, self.head, self.move_time, self._positions, self.store,
+                                tick=self.tick, enabled=pursuit)
 
     # -- the PointSink face (clients call these, from any thread) -------------------------
 
@@ -169,27 +174,21 @@ class AttentionServer:
     # -- every tick --------------------------------------------------------------------------
 
     def _on_tick(self, now: float) -> None:
-        """After the hooks: queued point changes, a reading (``None``: its reply was lost),
-        what the dwell saw, a sample for the listeners, the fovea seen during a fixation."""
+        """After the hooks: queued point changes, the goal of a pursuit, a reading
+        (``None``: its reply was lost), what the dwell saw, a sample for the listeners, the
+        fovea seen during a fixation."""
         self._intake.drain()
+        self._pursuit.step(now)
         state = self._reader.sample()
         self._dweller.note(self.clock.now(), state)
         if state is None:
             return
         self._emit_sample(now, state)
-        if self._collect is not None:
-            self._collect_fovea()
+        self._seen.note()
 
     def _emit_sample(self, now: float, state: HeadReading) -> None:
         if self.listeners:
             self._emit("on_sample", now, state, self.store.ids, self.positions())
-
-    def _collect_fovea(self) -> None:
-        ids = self.store.ids
-        s = self._reader.latest
-        if ids and s is not None and self._collect is not None:
-            seen = self.head.in_fovea(s.pan.position, s.tilt.position, self.positions())
-            self._collect.update(ids[i] for i in np.flatnonzero(seen))
 
     def _credit(self, ids: Sequence[str], how: str) -> list[str]:
         """Increment the epochs of the points that still exist and are not unreachable."""
@@ -240,7 +239,8 @@ class AttentionServer:
         if built is None:
             return None, None, None
         view, state = built
-        ctx = Context(self.head, self.move_time, self.dwell, state.time, self.rng)
+        ctx = Context(self.head, self.move_time, self.dwell, state.time, self.rng,
+                      pursuit=self._pursuit.enabled)
         return self.policy.select(view, state, ctx), view, state
 
     def cycle(self) -> Decision | None:
@@ -256,9 +256,11 @@ class AttentionServer:
         decision = self._resume()
         resumed = decision is not None
         if decision is None:
-            decision, _, _ = self.decide()
+            decision, view, _ = self.decide()
+        else:
+            view = (self.view() or (None, None))[0]
         if decision is None:
-            self._idle()
+            self._mover.idle(self.rest, self.idle_s)
             return None
         self._pending = decision
         self._emit("on_fixation", decision, start)
@@ -268,20 +270,28 @@ class AttentionServer:
         arrived = True
         try:
             if mode == "sweep":
-                self._collect = set()
-                self._collect_fovea()
+                self._seen.begin()
+            now = self.clock.now()
             if decision.pan is not None and decision.tilt is not None:   # it moves
+                self._pursuit.follow(decision.targets, (decision.pan, decision.tilt), view, now)
                 arrived = self._mover.move(decision.pan, decision.tilt, decision.velocity,
-                                           tuple(decision.targets))
+                                           tuple(decision.targets), follow=self._following())
+            else:   # a hold on the points in the fovea: keep them there if they move
+                self._pursuit.follow(decision.credit_now, None, view, now)
             if arrived:
                 if mode == "dwell":
-                    self._collect = set()
-                    self._collect_fovea()
+                    self._seen.begin()
                 dwell = self.dwell if decision.dwell is None else decision.dwell
-                if self._dwell(dwell, decision):
-                    self._credit_dwell(decision, mode)
+                self._emit("on_dwell", decision.targets or decision.credit_now,
+                           self.clock.now())
+                credited = self._dwell(dwell, decision)
+                self._emit("on_dwell_end", self.clock.now(), credited)
+                seen = self._seen.end()
+                if credited:
+                    self._credit_dwell(decision, mode, seen)
         finally:
-            self._collect = None
+            self._seen.end()
+            self._pursuit.stop()
         self._pending = None
         if self.clock.now() <= start:
             self._ticker.wait_until(start + self.tick)  # never spin without time passing
@@ -302,31 +312,29 @@ class AttentionServer:
         return d
 
     def _dwell(self, length: float, decision: Decision) -> bool:
-        """Dwell at the decision's pose (the present one if it holds still)."""
+        """Dwell at the decision's pose (the present one if it holds still), or on the
+        targets the pursuit follows."""
         s = self._reader.latest
         assert s is not None
-        if decision.pan is not None and decision.tilt is not None:
-            pose = (decision.pan, decision.tilt)
-        else:
-            pose = (s.pan.position, s.tilt.position)
-        return self._dweller.dwell(length, pose, in_place=self._reader.fresh)
+        pose = ((decision.pan, decision.tilt) if decision.pan is not None
+                and decision.tilt is not None else (s.pan.position, s.tilt.position))
+        follow = self._following()
+        in_place = (self._mover.on_target(follow) if follow is not None and follow.active
+                    else self._reader.fresh)
+        return self._dweller.dwell(length, pose, in_place=in_place, follow=follow)
 
-    def _credit_dwell(self, decision: Decision, mode: str | None) -> None:
+    def _following(self) -> Pursuit | None:
+        """The pursuit, when it watches the decision's targets (and may follow them)."""
+        return self._pursuit if self._pursuit.watching else None
+
+    def _credit_dwell(self, decision: Decision, mode: str | None, seen: set[str]) -> None:
         if decision.targets:
             self._credit(decision.targets, "target")
         if mode is not None:
             # In store order, so that credits are reproducible; once per fixation.
-            seen, targets = self._collect or set(), set(decision.targets)
+            targets = set(decision.targets)
             self._credit([pid for pid in self.store.ids
                           if pid in seen and pid not in targets], "fovea")
-
-    def _idle(self) -> None:
-        if self.rest is not None and self._reader.latest is not None:
-            pan, tilt = self.rest
-            if not self._mover.near(pan, tilt):
-                self._mover.move(pan, tilt)
-                return
-        self._ticker.wait_until(self.clock.now() + self.idle_s)
 
     def run_until(self, t_end: float, *,
                   on_error: Callable[[Exception], None] | None = None) -> None:
