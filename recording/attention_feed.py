@@ -82,6 +82,15 @@ class AttentionFeed(ServerListener):
     def on_unreachable(self, pid: str, reason: str, t: float) -> None:
         self.put(Event(t, "unreachable", (pid,), reason))
 
+    def on_reachable(self, pid: str, t: float) -> None:
+        self.put(Event(t, "reachable", (pid,)))
+
+    def on_dwell(self, targets: Sequence[str], t: float) -> None:
+        self.put(Event(t, "dwell", tuple(targets)))
+
+    def on_dwell_end(self, t: float, credited: bool) -> None:
+        self.put(Event(t, "dwell_end", (), "credited" if credited else "not credited"))
+
     def on_fixation(self, decision: Any, t: float) -> None:
         self._targets = tuple(decision.targets)
         self._tour = tuple(" ".join(ids) for ids in getattr(decision, "tour", ()))

@@ -20,7 +20,8 @@ __all__ = ["JointSample", "JointHealth", "Health", "PointsSample", "Event", "Goa
            "Transforms", "SceneItem", "Scene", "RunInfo", "HeadGeometry", "EVENT_KINDS",
            "RUN_PHASES", "SCENE_KINDS", "Record"]
 
-EVENT_KINDS = ("added", "removed", "attend", "unreachable", "fixation", "watchdog", "fault")
+EVENT_KINDS = ("added", "removed", "attend", "unreachable", "fixation", "watchdog", "fault",
+               "reachable", "dwell", "dwell_end")
 RUN_PHASES = ("start", "end")
 SCENE_KINDS = ("table", "person", "object", "other")
 

@@ -111,8 +111,14 @@ def _event(metrics: Any, e: Event) -> None:
         metrics.attend(e.ids, e.t)
     elif e.kind == "unreachable":
         metrics.unreachable(e.ids[0], e.detail, e.t)
+    elif e.kind == "reachable":
+        metrics.reachable(e.ids[0], e.t)
     elif e.kind == "watchdog":
         metrics.watchdog(e.t)
+    elif e.kind == "dwell":
+        metrics.dwell(e.ids, e.t)
+    elif e.kind == "dwell_end":
+        metrics.dwell_end(e.t)
 
 
 def joint_summary(rec: Recording) -> dict[str, Any]:

@@ -69,11 +69,14 @@ def test_replay_recomputes_a_recording_cut_short(simulated, tmp_path, capsys):
         summary_ = make_reader(f).get_summary()
     assert summary_ is not None
     chunks = sorted(summary_.chunk_indexes, key=lambda c: c.chunk_start_offset)
-    assert len(chunks) >= 2     # at most 500 messages a chunk, however fast the machine
-    last = chunks[-1]
+    # At most 500 messages a chunk, however fast the machine: the run's second half starts
+    # in a chunk after the first. Killed as that chunk began to be written:
+    half = chunks[-1].message_end_time / 2
+    lost = next(c for c in chunks if c.message_end_time > half)
+    assert lost is not chunks[0]
     data = path.read_bytes()
-    cut = tmp_path / "cut.mcap"      # killed while the last chunk was being written
-    cut.write_bytes(data[: last.chunk_start_offset + last.chunk_length // 2])
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: lost.chunk_start_offset + 16])
     code, out, err = run(capsys, "replay", cut, "--json")
     assert code == 0 and err                      # notes: cut short, no end
     part = json.loads(out)
