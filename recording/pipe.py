@@ -55,6 +55,7 @@ class Pipe:
         self._failed = threading.Event()
         self._closed = False
         self._stop_sent = False
+        self._done = threading.Event()     # set by the consumer when it has finished
         self._lock = threading.Lock()    # the drop counter: producers and the consumer
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
@@ -92,16 +93,17 @@ class Pipe:
             except queue.Full:
                 if self._failed.is_set() or not self._thread.is_alive():
                     break
-        self._thread.join(timeout)
-        if self._thread.is_alive():
+        # Wait on the consumer's own "done", not Thread.join: a join that a signal cut
+        # short can report the thread finished while it is still writing the file's end.
+        if not self._done.wait(timeout):
             self._failed.set()
-            self._thread.join(1.0)
+            self._done.wait(1.0)
         self._drain_dropped()
         return self.stats
 
     @property
     def alive(self) -> bool:
-        return self._thread.is_alive()
+        return not self._done.is_set()
 
     def _drop(self, item: Any) -> None:
         if item is _STOP:
@@ -138,3 +140,5 @@ class Pipe:
             self.stats.error = exc
             self._failed.set()
             self._drain_dropped()
+        finally:
+            self._done.set()

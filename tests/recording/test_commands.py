@@ -204,7 +204,10 @@ def test_monitor_warns_about_a_joint_outside_its_limits(fake, capsys):
     assert st["pan"]["torque"] is False and "goal" in st["pan"]
 
 
-def test_monitor_records_until_ctrl_c_and_exits_130(tmp_path):
+@pytest.mark.parametrize("signals", [(signal.SIGINT,), (signal.SIGTERM,),
+                                     (signal.SIGINT,) * 3],     # an impatient user
+                         ids=["ctrl-c", "sigterm", "ctrl-c-thrice"])
+def test_monitor_records_until_ctrl_c_and_exits_130(tmp_path, signals):
     path = tmp_path / "mon.mcap"
     proc = subprocess.Popen([sys.executable, "-m", "neck_cli.main", "monitor", "--port",
                              "fake://demo", "--record", str(path)], stdout=subprocess.PIPE,
@@ -212,14 +215,16 @@ def test_monitor_records_until_ctrl_c_and_exits_130(tmp_path):
     try:
         assert proc.stdout is not None and b"pan" in proc.stdout.readline()
         time.sleep(0.5)
-        proc.send_signal(signal.SIGINT)
+        for sig in signals:     # the later ones land while the recording is being closed
+            proc.send_signal(sig)
+            time.sleep(0.01)
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode == 130, err
-    counts, decoded = independent_read(path)
+    assert proc.returncode == 128 + signals[0], err
+    counts, decoded = independent_read(path)       # whole: its summary and footer written
     assert counts["/joint_states"] == counts["/diagnostics"] >= 1
     status = decoded["/diagnostics"][0].status
     assert [s.name for s in status] == ["neck/pan", "neck/tilt"]
