@@ -163,9 +163,14 @@ def _trial(args: argparse.Namespace, scenario: Any, policy: str) -> tuple[Any, A
         pacer = capture.pacer(args.speed)
         if pacer is not None:
             hooks.append(pacer)
-    result = simulate(scenario, policy_obj, duration=args.duration,
-                      record_timeline=args.plot is not None, reporters=summary_reporters(),
-                      listeners=listeners, hooks=hooks)
+    try:
+        result = simulate(scenario, policy_obj, duration=args.duration,
+                          record_timeline=args.plot is not None, reporters=summary_reporters(),
+                          listeners=listeners, hooks=hooks)
+    except BaseException:       # Ctrl-C, a signal, an error: what was recorded is kept
+        if capture is not None:
+            capture.finish(0.0, None, wait_view=False)
+        raise
     return result, policy_obj, capture
 
 

@@ -156,10 +156,12 @@ class Capture:
 
         return Pacer(speed if speed is not None else 1.0)
 
-    def finish(self, now: float, end: dict[str, Any], *, wait_view: bool = True) -> int:
-        """Write END, close the recorder and the view; EXIT_FAIL if the recording failed
-        or lost records. A web view keeps serving until Ctrl-C when ``wait_view``. Once only: a
-        second call does nothing."""
+    def finish(self, now: float, end: dict[str, Any] | None, *,
+               wait_view: bool = True) -> int:
+        """Write END (none when ``end`` is None: a run that did not end, interrupted or
+        never started), close the recorder and the view; EXIT_FAIL if the recording failed
+        or lost records. A web view keeps serving until Ctrl-C when ``wait_view``. Once
+        only: a second call does nothing."""
         from recording.records import RunInfo
 
         if self.finished:
@@ -168,8 +170,9 @@ class Capture:
         code = EXIT_OK
         if self.recorder is not None:
             # What the queue dropped so far goes into END; the total is reported below.
-            self.recorder.record(RunInfo(now, "end", {**end, "recording": {
-                "dropped": self.recorder.dropped}}))
+            if end is not None:
+                self.recorder.record(RunInfo(now, "end", {**end, "recording": {
+                    "dropped": self.recorder.dropped}}))
             stats = finish_despite_signals(self.recorder.close)
             if stats.error is not None:
                 _err(self.command, f"the recording stopped early: {stats.error}; "
@@ -183,7 +186,8 @@ class Capture:
                 _err(self.command, f"recorded {sum(stats.messages.values())} messages to "
                                    f"{stats.path}")
         if self.view is not None:
-            self.view.put(RunInfo(now, "end", end))
+            if end is not None:
+                self.view.put(RunInfo(now, "end", end))
             vstats = finish_despite_signals(self.view.close)
             if vstats.error is not None:
                 _err(self.command, f"the live view stopped: {vstats.error}")

@@ -128,11 +128,13 @@ def _plot(rec, result, out: str) -> None:
 
 
 def _format_attention(s: dict, start: dict) -> str:
-    """``neck simulate``'s text; a recording of ``neck run`` says so instead of 'simulated'."""
+    """``neck simulate``'s text; a recording of ``neck run``, or of a run that did not end
+    (no wall time), says what recorded it instead of 'simulated in'."""
     from neck_cli.attention_cmds import format_summary
 
     lines = format_summary(s).splitlines()
-    if start.get("command") != "simulate":
+    wall = s.get("wall_s")
+    if start.get("command") != "simulate" or not isinstance(wall, float) or wall != wall:
         lines[0] = (f"scenario {s['scenario']}  policy {s['policy']}  {s['duration_s']:.1f} s "
                     f"recorded by neck {start.get('command')} ({start.get('clock')} clock)")
     return "\n".join(lines)

@@ -311,7 +311,7 @@ def _run(args, scenario, cfg, neck, duration: float, graph, kg_info) -> int:
                            stop, caught, capture)
         except BaseException:
             if capture is not None:     # what it wrote stays readable
-                capture.finish(neck.clock.now(), {}, wait_view=False)
+                capture.finish(neck.clock.now(), None, wait_view=False)
             raise
         finally:
             for lg in loggers:
@@ -345,7 +345,7 @@ def _attend(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
         console.end()
         _err(f"the run could not start: {exc}")
         if capture is not None:
-            capture.finish(neck.clock.now(), {}, wait_view=False)
+            capture.finish(neck.clock.now(), None, wait_view=False)
         return EXIT_FAIL
     while not stop.is_set() and not system.wait(REFRESH_S):
         st = system.status()

@@ -158,6 +158,31 @@ class _no_raise:
         return False
 
 
+def test_an_interrupted_simulation_keeps_a_whole_recording_without_an_end(tmp_path):
+    from recording.reader import read_recording
+
+    path = tmp_path / "long.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "neck_cli.main", "simulate",
+                             "exp2_three_tables", "--duration", "3600", "--record", str(path)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=ROOT, env=ENV)
+    try:
+        deadline = time.monotonic() + 120
+        while not (path.exists() and path.stat().st_size > 20_000):   # a few chunks in
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err
+    counts, _ = independent_read(path)        # closed: summary and footer written
+    assert counts["/joint_states"] > 0 and counts["/neck/run_info"] == 1    # START only
+    rec = read_recording(path)
+    assert rec.info.complete and rec.start is not None and rec.end is None
+
+
 def test_a_missing_extra_is_named(monkeypatch, tmp_path, capsys):
     import importlib.util
 
