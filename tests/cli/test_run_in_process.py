@@ -154,10 +154,9 @@ def test_on_a_simulated_fake_bus_the_run_matches_neck_simulate(which, request, c
                 "rotation_rad", "cycles", "duration_s", "samples",
                 "lower_bound_s", "lower_bound", "bound_ratio"):
         assert _same(s[key], ref[key]), key
-    if which == "static_scenario":
-        assert s["lower_bound_s"] > 0 and s["bound_ratio"] > 0
-    else:                                   # the cup's frame arrives mid-run: a moving scene
-        assert s["lower_bound_s"] is None and s["bound_ratio"] is None
+    # The cup's frame arrives mid-run in `scenario`: a changing scene is bounded over its
+    # static phases, so both have a bound.
+    assert s["lower_bound_s"] > 0 and s["bound_ratio"] > 0
     assert s["clock"] == "simulated"
 
 
