@@ -45,8 +45,10 @@ def read_stderr_until(proc, needle: str, timeout=15.0) -> str:
             raise AssertionError(f"no {needle!r} from neck run; stderr so far: {buf!r}")
         if select.select([fd], [], [], min(left, 0.1))[0]:
             chunk = os.read(fd, 65536)
-            if not chunk:
-                raise AssertionError(f"neck run closed stderr before {needle!r}: {buf!r}")
+            if not chunk:       # it ended: what it printed says why
+                out = proc.stdout.read() if proc.stdout else ""
+                raise AssertionError(f"neck run closed stderr before {needle!r}: {buf!r}; "
+                                     f"exit {proc.wait()}, stdout: {out[-2000:]!r}")
             buf += chunk
     return buf.decode(errors="replace")
 
