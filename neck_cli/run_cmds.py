@@ -1,11 +1,14 @@
 """``neck run``: run an attention scenario in real time on a head.
 
     neck run SCENARIO --port URL [--config FILE] [--policy NAME] [--duration S] [--json]
+             [--record PATH] [--view [MODE]]
              [--kg-name NAME [--kg-listen EP]... [--kg-connect EP]... [--kg-scouting]
                              [--kg-allow-remote] [--kg-config FILE]]
 
 Ctrl-C, SIGTERM or SIGHUP stop it at its next tick and bring the head to rest, then it
-exits 128 + the signal; bad input is exit 2 before anything moves (``docs/design.md``, Command line: neck run).
+exits 128 + the signal; bad input is exit 2 before anything moves (``docs/design.md``,
+Command line: neck run). ``--record`` and ``--view`` record the run and show it live
+(:mod:`neck_cli.capture`); they never slow the loop, and a recording is closed on every path.
 """
 
 from __future__ import annotations
@@ -47,6 +50,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, metavar="S",
                    help="seconds to run (default: the scenario's duration)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    from neck_cli.capture import add_capture_options
+
+    add_capture_options(p, view=True)
     kg = p.add_argument_group(
         "shared graph (Zenoh)",
         "run on a replicated graph that planners in other processes write "
@@ -173,6 +179,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not args.port:
         _err("--port URL is required (or set NECK_PORT)")
         return EXIT_USAGE
+    from neck_cli.capture import check_capture
+
+    problem = check_capture(args)
+    if problem:
+        _err(problem)
+        return EXIT_USAGE
     flags = [f for f, v in (("--kg-listen", args.kg_listen), ("--kg-connect", args.kg_connect),
                             ("--kg-scouting", args.kg_scouting),
                             ("--kg-allow-remote", args.kg_allow_remote),
@@ -276,6 +288,8 @@ def _graph(args, scenario, shared):
 
 
 def _run(args, scenario, cfg, neck, duration: float, graph, kg_info) -> int:
+    from neck_cli.capture import serve_until_interrupted
+
     console = _Console(sys.stderr)
     handler = _LogHandler(console)
     loggers = [logging.getLogger(name) for name in ("attention", "kg")]
@@ -291,27 +305,47 @@ def _run(args, scenario, cfg, neck, duration: float, graph, kg_info) -> int:
         stop.set()
 
     with calling(on_signal):
+        capture = _capture(args, scenario, cfg, neck, duration)
         try:
-            return _attend(args, scenario, cfg, neck, duration, graph, kg_info, console,
-                           stop, caught)
+            code = _attend(args, scenario, cfg, neck, duration, graph, kg_info, console,
+                           stop, caught, capture)
+        except BaseException:
+            if capture is not None:     # what it wrote stays readable
+                capture.finish(neck.clock.now(), None, wait_view=False)
+            raise
         finally:
             for lg in loggers:
                 lg.removeHandler(handler)
+    # Outside the callback: here Ctrl-C ends the web view's serving (a stopped run does not).
+    if capture is not None and capture.view is not None and capture.view.address \
+            and not caught:
+        serve_until_interrupted("run", capture.view.address)
+    return code
 
 
 def _attend(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
-            caught: list[int]) -> int:
+            caught: list[int], capture) -> int:
+    from attention.kinematics import HeadModel
+    from attention.policies import make_policy
     from attention.system import AttentionSystem
-    from neck_cli.attention_cmds import summary_reporters
+    from neck_cli.attention_cmds import end_data, summary_reporters
+
+    policy = make_policy(args.policy)    # an object: END keeps a planning policy's plan
+    listeners, hooks = [], []
+    if capture is not None:
+        listeners.append(capture.attention_feed(HeadModel.from_config(cfg)))
+        hooks.append(capture.scene_watch(graph, scenario.robot))
 
     # The scenario's own content defines the bound, on a shared graph too.
-    system = AttentionSystem(graph, neck, cfg, args.policy, neck.clock, scenario=scenario,
-                             reporters=summary_reporters())
+    system = AttentionSystem(graph, neck, cfg, policy, neck.clock, scenario=scenario,
+                             reporters=summary_reporters(), listeners=listeners, hooks=hooks)
     try:
         system.start(duration)
     except Exception as exc:
         console.end()
         _err(f"the run could not start: {exc}")
+        if capture is not None:
+            capture.finish(neck.clock.now(), None, wait_view=False)
         return EXIT_FAIL
     while not stop.is_set() and not system.wait(REFRESH_S):
         st = system.status()
@@ -328,10 +362,31 @@ def _attend(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
         print(json.dumps(summary), flush=True)
     else:
         print(format_run(summary, args.port), flush=True)
+    code = EXIT_OK
+    if capture is not None:
+        t0, t_end = system.times
+        code = capture.finish(t_end if t_end is not None else neck.clock.now(),
+                              end_data(t0, t_end, summary, policy), wait_view=False)
     # The error itself went to stderr as it happened (the log) and is in the summary.
     if system.error is not None:
         return EXIT_FAIL
     if caught:
         _err(f"interrupted by {reason}: the head was brought to rest")
         return 128 + caught[0]
-    return EXIT_OK
+    return code
+
+
+def _capture(args, scenario, cfg, neck, duration: float):
+    """The recorder and live view of the run (a :class:`neck_cli.capture.Capture`), or None
+    when neither is asked for."""
+    if not (args.record or args.view):
+        return None
+    from attention.trials.experiments import scene_picture
+    from neck_cli.attention_cmds import start_data
+    from neck_cli.capture import Capture
+
+    capture = Capture(args, "run", cfg, simulated=bool(getattr(neck.clock, "simulated", False)),
+                      now=neck.clock.now(),
+                      start=start_data(scenario, args.policy, 0, 1.0, 0.025, 0.05, duration,
+                                       picture=scene_picture(scenario)))
+    return capture

@@ -102,6 +102,7 @@ class Mover:
         except LimitError as exc:
             logger.warning("move to (%.3f, %.3f) refused: %s", pan, tilt, exc)
             return False
+        self._emit("on_move", targets, (pan, tilt), arrival, t0)
         deadline = arrival + max(self.watchdog_s, self.watchdog_factor * (arrival - t0))
 
         def there() -> bool:
