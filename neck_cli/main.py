@@ -26,6 +26,7 @@ COMMAND_MODULES = [
     "demo_cmds",
     "kg_cmds",
     "run_cmds",
+    "replay_cmds",
     "servo_cmds",
     "port_cmds",
 ]
@@ -34,8 +35,8 @@ COMMAND_MODULES = [
 # `neck --help` lists the commands in the order a user meets them: the demo and the
 # emulated head first, then a real head from finding it to running on it, then the tools.
 HELP_ORDER = ["demo", "simulate", "emulate", "scan", "calibrate", "doctor", "look", "monitor",
-              "run", "kg", "config", "find-port", "udev", "reg", "torque", "reboot",
-              "factory-reset"]
+              "run", "kg", "replay", "view", "config", "find-port", "udev", "reg", "torque",
+              "reboot", "factory-reset"]
 
 
 class _HelpFormatter(argparse.HelpFormatter):
