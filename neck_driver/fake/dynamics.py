@@ -4,6 +4,10 @@
 rounding). ``motor`` runs the firmware's PID on a DC motor, gearbox and load, with the
 supply's sag, hard stops with compliance and heat (``motor``, constants in ``plant``).
 A name outside ``MODELS`` is a ``ValueError`` naming the allowed ones.
+
+A servo built without naming its model (and load) gets the process-wide default,
+``ideal`` on a bare horn; ``set_default`` changes it and returns the previous one, so a
+test fixture can run whole suites on ``motor`` and restore the default afterwards.
 """
 
 from __future__ import annotations
@@ -16,11 +20,28 @@ from neck_driver.fake.plant import Load, Supply, load_by_name, spec_for
 
 MODELS = ("ideal", "motor")
 
+_default: tuple[str, str | Load] = ("ideal", "horn")
+
 
 def check_name(name: str) -> str:
     if name not in MODELS:
         raise ValueError(f"dynamics {name!r} unknown; choose one of {', '.join(MODELS)}")
     return name
+
+
+def default() -> tuple[str, str | Load]:
+    """(dynamics, load) of a servo built without naming them."""
+    return _default
+
+
+def set_default(dynamics: str, load: str | Load = "horn") -> tuple[str, str | Load]:
+    """Make ``dynamics`` on ``load`` the default of servos built from now on (both checked);
+    returns the previous default, for restoring it."""
+    global _default
+    previous = _default
+    load_by_name(load)
+    _default = (check_name(dynamics), load)
+    return previous
 
 
 def make_dynamics(name: str, info: ModelInfo, x: float, lo: float, hi: float, *,

@@ -19,10 +19,11 @@ not registered yet, and the bus is then registered under NAME so reopening share
 ``wire_time``   1 to add wire time at the baud to every packet (default 0)
 ``clock``       ``real`` (default) or ``sim`` (a fresh ``SimClock``; reach it with
                 ``get_bus(NAME).clock``)
-``dynamics``    every servo's model: ``ideal`` (default, exact) or ``motor`` (PID, motor,
-                load, heat; ``neck_driver.fake.motor``)
-``load``        what the horns carry under ``dynamics=motor``: ``horn`` (default) or
-                ``camera``
+``dynamics``    every servo's model: ``ideal`` (exact) or ``motor`` (PID, motor, load,
+                heat; ``neck_driver.fake.motor``); default: the process default
+                (``dynamics.set_default``, ``ideal`` unless changed)
+``load``        what the horns carry under ``dynamics=motor``: ``horn`` or ``camera``
+                (default: ``horn``, or the process default's with no ``dynamics``)
 ==============  ======================================================================
 
 Example: ``fake://x?servos=1:xl430-w250,2:xm430-w350&baud=57600&drop=0.01&seed=3``.
@@ -126,9 +127,10 @@ def build_bus(query: str) -> FakeBus:
         if servo_id in stops:
             raise ValueError(f"stops gives servo {servo_id} twice; give one ID:LO:HI per servo")
         stops[servo_id] = stop
-    dynamics = check_name(opts.get("dynamics", "ideal"))
-    load = opts.get("load", "horn")
-    load_by_name(load)
+    dynamics = check_name(opts["dynamics"]) if "dynamics" in opts else None
+    load = opts.get("load")
+    if load is not None:
+        load_by_name(load)
     servos: list[EmulatedServo] = []
     # Blank entries are skipped, as in stops (``servos=&servos=1:...``); none left is the default.
     items = [item for item in opts.get("servos", "").split(",") if item]

@@ -34,6 +34,7 @@ from neck_driver.control_table import (
     model_by_name,
 )
 from neck_driver.fake.dynamics import check_name, make_dynamics
+from neck_driver.fake.dynamics import default as default_dynamics
 from neck_driver.fake.frame import Frame
 from neck_driver.fake.instructions import answers
 from neck_driver.fake.memory import LIVE_FROM, ControlMemory
@@ -66,15 +67,20 @@ class EmulatedServo:
     its configuration. ``stops`` are mechanical hard stops in radians from the centre tick
     2048, in the horn's physical frame (they do not turn with Drive Mode reverse).
     ``position`` is where the horn starts, in physical ticks (default the centre).
+    ``dynamics`` (``ideal``, ``motor``) and ``load`` left out take the process default
+    (``dynamics.set_default``; ``ideal`` on a bare horn unless changed).
     """
 
     def __init__(self, servo_id: int, model: str | int = "xl430-w250", *, baud: int = 1_000_000,
                  stops: tuple[float, float] | None = None, return_delay: int | None = None,
                  firmware: int = 48, position: float = 2048.0, temperature: int = 30,
                  overload_time: float = 2.0, registers: dict[Reg, int] | None = None,
-                 clock: Clock | None = None, dynamics: str = "ideal",
-                 load: str | Load = "horn", supply: Supply | None = None):
+                 clock: Clock | None = None, dynamics: str | None = None,
+                 load: str | Load | None = None, supply: Supply | None = None):
         info = MODELS[model] if isinstance(model, int) else model_by_name(model)
+        if dynamics is None:
+            dynamics, default_load = default_dynamics()
+            load = default_load if load is None else load
         self.dynamics_name = check_name(dynamics)
         if not 0 <= servo_id <= p.MAX_ID:
             raise ValueError(f"servo id {servo_id} outside 0..{p.MAX_ID}")
@@ -104,7 +110,7 @@ class EmulatedServo:
         lo, hi = self.frame.bounds()
         self.dynamics: Dynamics = make_dynamics(
             dynamics, info, self.frame.to_servo(position), lo, hi, overload_time=overload_time,
-            temperature=temperature, load=load, supply=supply)
+            temperature=temperature, load=load or "horn", supply=supply)
         self.dynamics.configure(m)
         m.set(Reg.GOAL_POSITION, self._present_ticks(self._t))
 

@@ -286,3 +286,29 @@ def test_the_model_is_chosen_by_name_and_a_bad_name_is_refused(make_bus):
     with pytest.raises(ValueError):
         EmulatedServo(1, dynamics="motor", load="piano")
     assert FakeBus([EmulatedServo(1)]).servo(1).dynamics_name == "ideal"   # the default
+
+
+def test_the_process_default_model_applies_where_none_is_named():
+    from neck_driver.fake.dynamics import default, set_default
+    from neck_driver.fake.registry import build_bus
+
+    assert default() == ("ideal", "horn")
+    previous = set_default("motor", "camera")
+    try:
+        assert previous == ("ideal", "horn") and default() == ("motor", "camera")
+        servo = EmulatedServo(1)
+        assert servo.dynamics_name == "motor" and servo.dynamics.load.name == "camera"
+        assert EmulatedServo(1, load="horn").dynamics.load.name == "horn"
+        assert EmulatedServo(1, dynamics="ideal").dynamics_name == "ideal"   # named wins
+        named = build_bus("servos=1:xl430-w250&dynamics=motor").servo(1)
+        assert named.dynamics.load.name == "horn"      # a named model gets its own default
+        unnamed = build_bus("servos=1:xl430-w250").servo(1)
+        assert (unnamed.dynamics_name, unnamed.dynamics.load.name) == ("motor", "camera")
+        with pytest.raises(ValueError):
+            set_default("warp")
+        with pytest.raises(ValueError):
+            set_default("motor", "piano")
+        assert default() == ("motor", "camera")        # a refused change changes nothing
+    finally:
+        set_default(*previous)
+    assert EmulatedServo(1).dynamics_name == "ideal"
