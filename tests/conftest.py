@@ -14,6 +14,14 @@ The autouse check compares what exists after a test with what existed before it:
 It costs one directory listing (plus a ``readlink`` per descriptor) before and after each
 test. A test that must keep something open on purpose can say so with
 ``@pytest.mark.leaks_allowed``.
+
+Both emulator models: every test under ``MOTOR_SUITES`` runs once per model of
+``--dynamics`` (default ``ideal``; ``ideal,motor`` for both), as the process default of the servos it builds
+(``neck_driver.fake.dynamics.set_default``; ``motor`` carries the ``camera`` load, the
+head these suites stand for), restored after the test. A test exact by nature (predicted
+arrivals to 1e-13, golden packets) or a module that builds no servo says so with
+``@pytest.mark.ideal_only(reason)``: it runs on ``ideal`` only, and the run's summary
+counts those per reason.
 """
 
 from __future__ import annotations
@@ -41,8 +49,84 @@ except ImportError:  # hypothesis is a test extra; the tests that use it import 
     pass
 
 
+# The suites run on both models (tests/neck_driver/fake tests the models themselves).
+MOTOR_SUITES = ("neck_driver", "attention", "calibration", "reliability")
+MOTOR_EXCLUDED = ("neck_driver/fake",)
+DYNAMICS_LOAD = {"ideal": "horn", "motor": "camera"}
+_TESTS = os.path.dirname(os.path.abspath(__file__))
+
+
+def pytest_addoption(parser):
+    parser.addoption("--dynamics", default="ideal", metavar="MODELS",
+                     help="emulator models the driver, attention, calibration and "
+                          "reliability suites run on: ideal (default), motor or ideal,motor")
+
+
 def pytest_configure(config):
     config.addinivalue_line("markers", "leaks_allowed: skip the leaked fd/port check")
+    config.addinivalue_line("markers", "ideal_only(reason): exact by nature or builds no "
+                                       "servo: runs on the ideal emulator model only")
+    models = [m for m in config.getoption("--dynamics").split(",") if m]
+    if not models or set(models) - set(DYNAMICS_LOAD):
+        raise pytest.UsageError(f"--dynamics {config.getoption('--dynamics')!r}: give "
+                                f"ideal, motor or ideal,motor")
+    config._neck_dynamics = models
+    config._neck_ideal_only = {}
+
+
+def _in_motor_suites(path) -> bool:
+    rel = os.path.relpath(str(path), _TESTS).replace(os.sep, "/")
+    return (rel.split("/", 1)[0] in MOTOR_SUITES
+            and not any(rel.startswith(x + "/") for x in MOTOR_EXCLUDED))
+
+
+def pytest_generate_tests(metafunc):
+    if "emulator_dynamics" not in metafunc.fixturenames:
+        return
+    if not _in_motor_suites(metafunc.definition.path):
+        return
+    models = metafunc.config._neck_dynamics
+    mark = metafunc.definition.get_closest_marker("ideal_only")
+    params = []
+    for name in models:
+        marks = []
+        if mark is not None and name != "ideal":
+            reason = mark.args[0] if mark.args else mark.kwargs.get("reason", "")
+            if not reason:
+                raise pytest.UsageError(f"{metafunc.definition.nodeid}: ideal_only needs a "
+                                        f"reason")
+            if len(models) > 1:
+                seen = metafunc.config._neck_ideal_only
+                seen[reason] = seen.get(reason, 0) + 1
+                continue   # the ideal run is the test
+            marks = [pytest.mark.skip(reason=f"ideal only: {reason}")]
+        params.append(pytest.param(name, marks=marks, id=name))
+    metafunc.parametrize("emulator_dynamics", params, indirect=True)
+
+
+def pytest_terminal_summary(terminalreporter, config):
+    seen = config._neck_ideal_only
+    if seen:
+        terminalreporter.write_line(
+            f"ideal-only (not run on motor): {sum(seen.values())} tests; "
+            + "; ".join(f"{n} {reason}" for reason, n in sorted(seen.items())))
+
+
+@pytest.fixture(autouse=True)
+def emulator_dynamics(request):
+    """The emulator model the servos this test builds default to (``ideal`` outside the
+    suites run on both)."""
+    name = getattr(request, "param", None)
+    if name is None:
+        yield "ideal"
+        return
+    from neck_driver.fake.dynamics import set_default
+
+    previous = set_default(name, DYNAMICS_LOAD[name])
+    try:
+        yield name
+    finally:
+        set_default(*previous)
 
 
 def _fds() -> dict[int, str]:

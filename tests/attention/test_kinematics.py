@@ -14,6 +14,8 @@ from attention.movetime import MoveTimeModel, joint_time
 from neck_driver import profile
 from neck_driver.config import default_config
 
+pytestmark = pytest.mark.ideal_only("builds no servo")
+
 DEG = math.pi / 180
 
 

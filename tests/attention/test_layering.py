@@ -8,7 +8,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 import attention
+
+pytestmark = pytest.mark.ideal_only("builds no servo in this process")
 
 PACKAGE = Path(attention.__file__).parent
 RUNTIME = sorted(p for p in PACKAGE.rglob("*.py") if "trials" not in p.relative_to(PACKAGE).parts)

@@ -10,6 +10,8 @@ import pytest
 from attention.kinematics import HeadModel
 from attention.metrics import Metrics
 
+pytestmark = pytest.mark.ideal_only("builds no servo")
+
 HEAD = HeadModel()  # camera at the origin, 58 x 45 deg, fovea 0.5
 # p0 straight ahead, p1 at pan 1.0 rad: never both in the fovea.
 P = np.array([[3.0, 0.0, 0.0], [3 * math.cos(1.0), 3 * math.sin(1.0), 0.0]])

@@ -10,6 +10,8 @@ import pytest
 from neck_driver import config as c
 from neck_driver.errors import ConfigError
 
+pytestmark = pytest.mark.ideal_only("builds no servo")
+
 
 def test_default_config_is_the_demo_head():
     cfg = c.default_config()

@@ -7,6 +7,8 @@ import pytest
 from neck_driver import control_table as ct
 from neck_driver.control_table import Reg
 
+pytestmark = pytest.mark.ideal_only("builds no servo")
+
 
 @pytest.mark.parametrize("number", sorted(ct.MODELS))
 def test_layout_from_sdk_files_matches_builtin(number):

@@ -12,6 +12,8 @@ import pytest
 from neck_driver.errors import ConfigError
 from neck_driver.files import MAX_TOML_BYTES, atomic_write_text, read_toml
 
+pytestmark = pytest.mark.ideal_only("builds no servo")
+
 
 def test_a_directory_is_refused(tmp_path):
     with pytest.raises(ConfigError) as info:

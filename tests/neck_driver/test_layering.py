@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.ideal_only("builds no servo")
+
 ROOT = Path(__file__).resolve().parents[2]
 VENDOR = {"dynamixel_sdk", "serial"}
 ALLOWED = {ROOT / "neck_driver" / "port.py", ROOT / "neck_driver" / "bus.py"}

@@ -10,6 +10,8 @@ from neck_driver import moves as m
 from neck_driver import profile as pr
 from neck_driver.errors import LimitError
 
+pytestmark = pytest.mark.ideal_only("builds no servo")
+
 SAME = {"pan": m.JointCaps("pan", 1, 2.0, 8.0, 83, 21),
         "tilt": m.JointCaps("tilt", 2, 2.0, 8.0, 83, 21)}
 UNEQUAL = {"pan": m.JointCaps("pan", 1, 2.0, 8.0, 83, 21),

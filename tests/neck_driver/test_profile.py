@@ -11,6 +11,8 @@ from hypothesis import strategies as st
 from neck_driver import profile as pr
 from neck_driver import units as u
 
+pytestmark = pytest.mark.ideal_only("builds no servo")
+
 D = st.integers(1, 4095)
 V = st.integers(1, 1023)
 A = st.integers(1, 32767)

@@ -10,6 +10,8 @@ from hypothesis import strategies as st
 
 from neck_driver import protocol as p
 
+pytestmark = pytest.mark.ideal_only("builds no servo")
+
 GOLDEN = Path(__file__).resolve().parents[1] / "data" / "protocol2_packets.tsv"
 
 

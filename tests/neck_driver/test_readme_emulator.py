@@ -9,6 +9,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.ideal_only("builds no servo in this process")
+
 ROOT = Path(__file__).resolve().parents[2]
 
 

@@ -10,6 +10,8 @@ from hypothesis import strategies as st
 
 from neck_driver import units as u
 
+pytestmark = pytest.mark.ideal_only("builds no servo")
+
 ticks = st.integers(0, 4095)
 offsets = st.integers(-2047, 2047)
 reverse = st.booleans()

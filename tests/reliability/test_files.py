@@ -40,6 +40,8 @@ if sys.version_info >= (3, 11):
 else:  # Python 3.10: the backport (a dependency there)
     import tomli as tomllib
 
+pytestmark = pytest.mark.ideal_only("builds no servo")
+
 HYP = dict(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                  HealthCheck.too_slow])
 

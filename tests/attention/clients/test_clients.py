@@ -18,6 +18,8 @@ from attention.points import AttentionPoint, PointSink
 from attention.server.store import PointStore
 from kg import Graph
 
+pytestmark = pytest.mark.ideal_only("builds no servo")
+
 
 class StoreSink:
     """A PointSink over the server's real store, recording the calls."""

@@ -21,6 +21,8 @@ from attention.planning.bound import max_independent_set, mst_cost, one_tree_bou
 from attention.planning.fixations import clique_candidates
 from attention.planning.fovea import pose_boxes
 
+pytestmark = pytest.mark.ideal_only("builds no servo")
+
 METRIC = ProfileMetric(2.0, 8.0, 2.0, 8.0)
 
 

@@ -1,6 +1,10 @@
 """The fairness cursor on its own: cyclic walk, skipping, cycles, splicing."""
 
+import pytest
+
 from attention.planning.cursor import Cursor
+
+pytestmark = pytest.mark.ideal_only("builds no servo")
 
 
 def test_walk_skip_cycle_and_splice():

@@ -12,6 +12,8 @@ from attention.planning import BoxFovea, as_limits, plan_fixations, probe_extent
 from attention.planning.fixations import clique_candidates
 from attention.planning.setcover import solve_set_cover
 
+pytestmark = pytest.mark.ideal_only("builds no servo")
+
 FOVEA = BoxFovea.from_camera(58, 45, 0.5)
 
 

@@ -9,6 +9,8 @@ from hypothesis import strategies as st
 
 from attention.planning import ProfileMetric, axis_time, move_time_matrix
 
+pytestmark = pytest.mark.ideal_only("builds no servo")
+
 # Subnormal angles are not poses a head can tell apart (sqrt(5e-324 / a) underflows to 0).
 pose = st.tuples(st.floats(-3, 3, allow_subnormal=False), st.floats(-2, 2, allow_subnormal=False))
 metrics = st.builds(

@@ -7,6 +7,8 @@ import pytest
 from attention.planning import BoxFovea, CoveragePlanner, ProfileMetric
 from attention.planning.tour import direction_vote
 
+pytestmark = pytest.mark.ideal_only("builds no servo")
+
 METRIC = ProfileMetric(2.0, 8.0, 2.0, 8.0)
 FOVEA = BoxFovea.from_camera(58, 45, 0.5)
 LIMITS = ((-1.6, 1.6), (-1.0, 0.3))

@@ -15,6 +15,8 @@ from attention.planning.tour import (
     two_opt_move,
 )
 
+pytestmark = pytest.mark.ideal_only("builds no servo")
+
 M = ProfileMetric(2.0, 8.0, 1.5, 6.0, excess=0.05)
 
 

@@ -20,6 +20,8 @@ from attention.policies import (
 )
 from attention.policies.scan import scan_columns
 
+pytestmark = pytest.mark.ideal_only("builds no servo")
+
 HEAD = HeadModel()
 CTX = Context(HEAD, MoveTimeModel(2.0, 8.0, 2.0, 8.0), dwell=1.0)
 

@@ -15,6 +15,8 @@ from neck_driver.config import default_config
 from neck_driver.errors import LimitError
 from neck_driver.neck import Neck
 
+pytestmark = pytest.mark.ideal_only("builds no servo")
+
 
 @dataclass(frozen=True)
 class Joint:

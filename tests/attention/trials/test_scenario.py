@@ -24,6 +24,8 @@ from attention.trials.scenario_file import (
 )
 from neck_driver.errors import ConfigError
 
+pytestmark = pytest.mark.ideal_only("builds no servo")
+
 BASE = {
     "schema": 1, "duration": 10.0, "robot": "robot",
     "nodes": [{"id": "robot", "type": "robot"}, {"id": "t1", "type": "table"}],
