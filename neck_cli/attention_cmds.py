@@ -1,6 +1,7 @@
 """``neck simulate``: run an attention scenario on the emulated head in simulated time.
 
-    neck simulate SCENARIO --policy {paper,round-robin,scan} [--duration S] [--seed N] [--json]
+    neck simulate SCENARIO --policy {paper,round-robin,scan} [--duration S] [--seed N]
+                  [--dynamics {ideal,motor}] [--load {horn,camera}] [--json]
 
 SCENARIO is a scenario file or a bundled scene's name; the ``--policy`` choices come from
 the policy registry. A bad scenario or argument exits 2 before anything runs.
@@ -13,7 +14,7 @@ import json
 import math
 import sys
 
-from neck_cli.common import scenario_arg
+from neck_cli.common import add_dynamics_options, dynamics_problem, scenario_arg
 from neck_cli.exits import EXIT_OK, EXIT_USAGE
 
 
@@ -35,6 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="simulated seconds (default: the scenario's duration)")
     p.add_argument("--seed", type=int, default=0, metavar="N",
                    help="seed of the emulator and the policy's random generator (default 0)")
+    add_dynamics_options(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run_simulate)
 
@@ -49,7 +51,7 @@ def summary_reporters() -> list:
 
 def run_simulate(args: argparse.Namespace) -> int:
     from attention.trials.scenario_file import ScenarioError, load_scenario, scenario_path
-    from attention.trials.simulate import simulate
+    from attention.trials.simulate import dynamics_options, simulate
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         print(f"neck simulate: --duration must be a positive number of seconds, "
@@ -59,14 +61,21 @@ def run_simulate(args: argparse.Namespace) -> int:
         print(f"neck simulate: --seed must be a non-negative integer, got {args.seed}",
               file=sys.stderr)
         return EXIT_USAGE
+    problem = dynamics_problem(args)
+    if problem:
+        print(f"neck simulate: {problem}", file=sys.stderr)
+        return EXIT_USAGE
     try:
         scenario = load_scenario(scenario_path(args.scenario))
     except ScenarioError as exc:
         print(f"neck simulate: bad scenario: {exc}", file=sys.stderr)
         return EXIT_USAGE
     result = simulate(scenario, args.policy, duration=args.duration, seed=args.seed,
-                      reporters=summary_reporters())
+                      reporters=summary_reporters(),
+                      servo_options=dynamics_options(args.dynamics, args.load))
     summary = result.summary()
+    summary["dynamics"] = args.dynamics
+    summary["load"] = args.load or ("horn" if args.dynamics == "motor" else None)
     if args.json:
         print(json.dumps(summary, sort_keys=False))
     else:
@@ -81,7 +90,9 @@ def format_summary(s: dict) -> str:
           f"max {max(epochs):.1f} s") if epochs else "none complete"
     lines = [
         f"scenario {s['scenario']}  policy {s['policy']}  "
-        f"{s['duration_s']:.0f} s simulated in {s['wall_s']:.2f} s",
+        f"{s['duration_s']:.0f} s simulated in {s['wall_s']:.2f} s"
+        + (f"  ({s['dynamics']} dynamics{', ' + s['load'] if s.get('load') else ''})"
+           if "dynamics" in s else ""),
         f"  points held (most at once)  {s['points']}",
         f"  attend events               {s['attended']}",
         f"  unattended (seen)  s        max {u['max']:6.2f}  mean {u['mean']:6.2f}  "

@@ -1,6 +1,7 @@
 """What several commands need alike: the ``--port`` option and its check, connecting a
-``Neck``, the argparse types of ``--baud`` and of bounded numbers, and a shared-graph
-configuration error in the command line's words.
+``Neck``, the argparse types of ``--baud`` and of bounded numbers, the emulated head's
+``--dynamics``/``--load``, and a shared-graph configuration error in the command line's
+words.
 """
 
 from __future__ import annotations
@@ -32,6 +33,29 @@ def connect_neck(url: str, cfg, **kwargs):
     from neck_driver.neck import Neck
 
     return Neck.connect(url, cfg, **kwargs)
+
+
+def add_dynamics_options(parser) -> None:
+    """``--dynamics MODEL`` and ``--load LOAD`` of an emulated head's two joints (checked
+    together by ``dynamics_problem``)."""
+    from neck_driver.fake.dynamics import MODELS
+    from neck_driver.fake.plant import LOADS
+
+    parser.add_argument("--dynamics", choices=MODELS, default="ideal",
+                        help="the emulated servos' model: ideal (default; the profile "
+                             "followed exactly) or motor (PID, DC motor, load, heat, "
+                             "supply sag)")
+    parser.add_argument("--load", choices=tuple(LOADS), default=None,
+                        help="what the horns carry under --dynamics motor: "
+                             + " or ".join(LOADS) + " (default horn)")
+
+
+def dynamics_problem(args) -> str | None:
+    """Why ``--dynamics``/``--load`` do not go together, or None: a load is a motor
+    model's (the ideal model follows its profile whatever it carries)."""
+    if args.load is not None and args.dynamics != "motor":
+        return f"--load {args.load} needs --dynamics motor (the ideal model carries no load)"
+    return None
 
 
 def number_arg(kind: type, ok, outside: str, *, not_number: str | None = None):

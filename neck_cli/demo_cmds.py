@@ -2,6 +2,7 @@
 Table 1, the figures and ``results.json``.
 
     neck demo [--out DIR] [--duration S | --quick] [--jobs N] [--seed N]
+              [--dynamics {ideal,motor}] [--load {horn,camera}]
 
 An ``--out`` that cannot be a writable directory is exit 2, checked before any trial runs.
 """
@@ -17,6 +18,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from neck_cli.common import add_dynamics_options, dynamics_problem
 from neck_cli.exits import EXIT_FAIL, EXIT_OK, EXIT_USAGE
 
 QUICK_S = 12.0
@@ -49,6 +51,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="worker processes for the 16 trials (default 2; 1: in this process)")
     p.add_argument("--seed", type=int, default=0, metavar="N",
                    help="seed of the emulator and the policies (default 0)")
+    add_dynamics_options(p)
     p.set_defaults(func=run_demo)
 
 
@@ -72,7 +75,9 @@ def format_table(results: dict[str, Any], rows: list[dict[str, Any]]) -> str:
     dur = results.get("duration_s")
     lines = [
         f"Table 1 (the paper's shape): time a point stays unattended, in seconds, "
-        f"{dur:g} s trials, dwell {results['dwell_s']:g} s",
+        f"{dur:g} s trials, dwell {results['dwell_s']:g} s"
+        + (f", {results['dynamics']} dynamics" if results.get("dynamics") else "")
+        + (f" ({results['load']})" if results.get("load") else ""),
         "  seen = in the fovea; observed = in the fovea with the neck settled; attends = "
         "attend events (a point credited, again each round); bound = lower bound on the max "
         "for any schedule;",
@@ -142,6 +147,11 @@ def run_demo(args: argparse.Namespace) -> int:
         print(f"neck demo: --seed must be a non-negative integer, got {args.seed}",
               file=sys.stderr)
         return EXIT_USAGE
+    problem = dynamics_problem(args)
+    if problem:
+        print(f"neck demo: {problem}", file=sys.stderr)
+        return EXIT_USAGE
+    load = args.load or ("horn" if args.dynamics == "motor" else None)
     out = Path(args.out)
     problem = _out_problem(out)
     if problem:
@@ -165,7 +175,8 @@ def run_demo(args: argparse.Namespace) -> int:
               f"max unattended {s['unattended_s']['max']:5.1f} s   "
               f"(elapsed {time.perf_counter() - t0:4.1f} s)", file=sys.stderr, flush=True)
 
-    results = run_grid(duration=duration, seed=args.seed, jobs=jobs, progress=progress)
+    results = run_grid(duration=duration, seed=args.seed, jobs=jobs, progress=progress,
+                       dynamics=args.dynamics, load=load)
     rows = table_rows(results)
     results["table"] = rows
     results["figures"] = []

@@ -12,11 +12,14 @@ Measures, in one run:
 - ``motor``: the cost of ``dynamics=motor`` against ``ideal`` - CPU per simulated second
   (a servo moving back and forth, a servo holding), per transaction (a Present Position
   read 10 ms after the last), and the wall time of a 120 s attention trial (scene exp1,
-  the paper's policy; aim: under 2 x the ideal model's) - and its fidelity: the step
+  the paper's policy, the motor model carrying ``--load``, default ``camera``; aim: under
+  2 x the ideal model's, run in the same invocation as the baseline) - and its fidelity:
+  the step
   response of the default gains (rise 10-90 %, overshoot, settling, a profiled move's lag
   and late arrival) and torque-speed points against the e-manual's data sheet.
 
-Usage: ``python tools/bench_emulator.py [--count N] [--seconds S] [--no-trial] [--json]``.
+Usage: ``python tools/bench_emulator.py [--count N] [--seconds S] [--no-trial]
+[--load horn|camera] [--json]``.
 With ``--json`` the only output is one JSON object. Not a test: numbers depend on the machine.
 """
 
@@ -174,14 +177,15 @@ def read_us(dynamics: str, count: int = 3000) -> float:
     return (time.process_time() - c0) / count * 1e6
 
 
-def trial(dynamics: str, duration: float = 120.0) -> tuple[float, dict]:
+def trial(dynamics: str, duration: float = 120.0, load: str | None = None
+          ) -> tuple[float, dict]:
     """(wall s, max unattended seen / observed s and attended count) of one trial."""
-    from attention.scenario import bundled_scenarios, load_scenario
-    from attention.simulate import simulate
+    from attention.trials.scenario_file import bundled_scenarios, load_scenario
+    from attention.trials.simulate import dynamics_options, simulate
 
     scenario = load_scenario(bundled_scenarios()["exp1"])
-    opts = {name: {"dynamics": dynamics} for name in ("pan", "tilt")}
-    result = simulate(scenario, "paper", duration=duration, servo_options=opts)
+    result = simulate(scenario, "paper", duration=duration,
+                      servo_options=dynamics_options(dynamics, load))
     s = result.summary()
     return result.wall_s, {"max_seen_s": round(s["unattended_s"]["max"], 3),
                            "max_observed_s": round(s["unattended_observed_s"]["max"], 3),
@@ -256,7 +260,7 @@ def torque_speed(model: str, volts: float) -> dict:
                        for t, w in zip(loads, speeds)]}
 
 
-def bench_motor(with_trial: bool) -> dict:
+def bench_motor(with_trial: bool, load: str = "camera") -> dict:
     out: dict = {}
     for dyn in ("ideal", "motor"):
         out[f"{dyn}_moving_cpu_ms_per_sim_s"] = round(1e3 * cpu_per_sim_second(dyn, True), 3)
@@ -266,9 +270,10 @@ def bench_motor(with_trial: bool) -> dict:
         walls: dict[str, list[float]] = {"ideal": [], "motor": []}
         for _ in range(2):                         # interleaved; the best of two each
             for dyn in walls:
-                wall, metrics = trial(dyn)
+                wall, metrics = trial(dyn, load=load if dyn == "motor" else None)
                 walls[dyn].append(wall)
                 out[f"trial_120s_{dyn}_metrics"] = metrics
+        out["trial_120s_motor_load"] = load
         out["trial_120s_ideal_wall_s"] = round(min(walls["ideal"]), 3)
         out["trial_120s_motor_wall_s"] = round(min(walls["motor"]), 3)
         out["trial_ratio"] = round(min(walls["motor"]) / min(walls["ideal"]), 3)
@@ -289,6 +294,7 @@ def print_motor(m: dict) -> None:
               f"{m[f'{dyn}_read_after_10ms_us']:8.1f}")
     if "trial_ratio" in m:
         print(f"  120 s attention trial: ideal {m['trial_120s_ideal_wall_s']:.2f} s, motor "
+              f"({m['trial_120s_motor_load']}) "
               f"{m['trial_120s_motor_wall_s']:.2f} s wall: {m['trial_ratio']:.2f} x (aim < 2)")
         for dyn in ("ideal", "motor"):
             print(f"    {dyn}: {m[f'trial_120s_{dyn}_metrics']}")
@@ -315,6 +321,9 @@ def main(argv=None) -> int:
     parser.add_argument("--seconds", type=float, default=3.0, help="duration of the pty run")
     parser.add_argument("--no-trial", action="store_true",
                         help="skip the 120 s attention trials (ideal vs motor)")
+    parser.add_argument("--load", choices=("horn", "camera"), default="camera",
+                        help="what the motor model's horns carry in the trials (default "
+                             "camera: the head the trial stands for)")
     parser.add_argument("--json", action="store_true", help="print one JSON object only")
     args = parser.parse_args(argv)
     result = {"python": platform.python_version(), "machine": platform.machine(),
@@ -322,7 +331,7 @@ def main(argv=None) -> int:
     result.update(bench_fake(args.count))
     result.update(bench_pty(args.seconds))
     result["targets_met"] = result["sdk_ping_fake_us"] < 100 and result["pty_tps"] >= 2000
-    result["motor"] = motor = bench_motor(not args.no_trial)
+    result["motor"] = motor = bench_motor(not args.no_trial, args.load)
     if "trial_ratio" in motor:
         result["motor_aim_met"] = motor["trial_ratio"] < 2.0
     if args.json:

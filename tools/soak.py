@@ -10,7 +10,8 @@ errors on top, the first reply after the return may be damaged and a 2 s outage 
 up the fault policy's 2 s grace period)
 and an overload latched every ``--overload-every`` seconds (the policy recovers it), and a
 baseline of ``--baseline-hours`` without any fault in the same invocation. The hours are
-split into continuous runs over ``--jobs`` processes.
+split into continuous runs over ``--jobs`` processes. ``--dynamics motor`` (``--load``)
+puts both joints, in the faulty runs and the baseline alike, on the emulator's motor model.
 
 Checked throughout (``tests/reliability/trials.py``): every attend event against the
 emulated servos' physical positions and the head's kinematics (a false one is "lost"), and
@@ -24,6 +25,7 @@ anything unsafe was ever written.
 
     python tools/soak.py [--hours 8] [--baseline-hours H] [--jobs 2] [--scene exp1]
                          [--policy paper] [--seed 0] [--byte-error P] [--drop P]
+                         [--dynamics ideal|motor] [--load horn|camera]
                          [--max-unattended-ratio 1.3] [--min-attend-rate 0.8] [--json]
 
 Exit status 0 when nothing was unsafe, nothing lost (every run completed, no false attend
@@ -90,10 +92,13 @@ def _job(spec: dict) -> dict:
 
     events = _events(spec["duration"], spec["vanish_every"], spec["overload_every"],
                      spec["offset"], spec["vanish_s"]) if spec["faulty"] else []
+    from attention.trials.simulate import dynamics_options
+
     result = trials.run_trial(spec["duration"], scene=spec["scene"], policy=spec["policy"],
                               seed=spec["seed"], byte_error=spec["byte_error"],
                               drop=spec["drop"], garbage=spec["garbage"],
-                              truncate=spec["truncate"], events=events)
+                              truncate=spec["truncate"], events=events,
+                              servo_options=dynamics_options(spec["dynamics"], spec["load"]))
     rep = result.report
     rep["faulty"] = spec["faulty"]
     rep["seed"] = spec["seed"]
@@ -167,7 +172,8 @@ def summarize(faulty: list[dict], base: list[dict], wall: float, args) -> dict:
         "run_wall_s": {"faults": [round(r["wall_s"], 1) for r in faulty],
                        "baseline": [round(r["wall_s"], 1) for r in base]},
         "jobs": args.jobs,
-        "scene": args.scene, "policy": args.policy,
+        "scene": args.scene, "policy": args.policy, "dynamics": args.dynamics,
+        "load": args.load or ("horn" if args.dynamics == "motor" else None),
         "line": {"byte_error": args.byte_error, "drop": args.drop, "garbage": args.garbage,
                  "truncate": args.truncate, "replies": replies},
         "faults_injected": injected,
@@ -232,7 +238,8 @@ def format_report(s: dict) -> str:
     rate, ratio, lim = s["attend_events_per_hour"], s["attention_ratio"], s["attention_limits"]
     lines = [
         f"soak: {s['simulated_hours']:.2f} simulated hours under faults + "
-        f"{s['baseline_hours']:.2f} baseline hours ({s['scene']}, {s['policy']}) in "
+        f"{s['baseline_hours']:.2f} baseline hours ({s['scene']}, {s['policy']}, "
+        f"{s['dynamics']} dynamics{', ' + s['load'] if s['load'] else ''}) in "
         f"{s['wall_s']:.0f} s wall on {s['jobs']} processes",
         f"  runs completed              {s['runs_completed']} of {s['runs']} (wall s per run: "
         f"faults {s['run_wall_s']['faults']}, baseline {s['run_wall_s']['baseline']})",
@@ -327,12 +334,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--min-attend-rate", type=_fraction, default=0.8, metavar="F",
                     help="verdict: attend events per hour under faults at least F of the "
                          "fault-free rate (default 0.8)")
+    from neck_cli.common import add_dynamics_options, dynamics_problem
+
+    add_dynamics_options(ap)
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
+    problem = dynamics_problem(args)
+    if problem:
+        ap.error(problem)
     base_hours = args.hours if args.baseline_hours is None else args.baseline_hours
     common = dict(scene=args.scene, policy=args.policy, byte_error=0.0, drop=0.0, garbage=0.0,
                   truncate=0.0, vanish_every=args.vanish_every, vanish_s=args.vanish_s,
-                  overload_every=args.overload_every)
+                  overload_every=args.overload_every, dynamics=args.dynamics, load=args.load)
     specs = []
     for i, d in enumerate(_split(args.hours, args.jobs)):
         specs.append(dict(common, duration=d, faulty=True, seed=args.seed + i,

@@ -3,8 +3,9 @@
 :func:`run_grid` runs every scene x policy trial (:func:`run_one`: one
 :func:`attention.trials.simulate.simulate` with the scene's lower bound and the series the
 figures need), :func:`table_rows` gives the numbers of the paper's Table 1. Results are
-plain JSON-ready data: ``{"schema", "duration_s", "dwell_s", "seed", "scenes": {scene:
-{"points", "lower_bound_s", "lower_bound", "picture", "policies": {policy: run}}}}``, a run
+plain JSON-ready data: ``{"schema", "duration_s", "dwell_s", "seed", "dynamics", "load",
+"scenes": {scene: {"points", "lower_bound_s", "lower_bound", "picture", "policies":
+{policy: run}}}}``, a run
 holding its ``summary`` (without the per-point maps), ``series``, ``epochs`` and, for
 ``coverage``, its final ``plan``. With ``jobs > 1`` trials run in a process pool (forked
 when the caller holds a single thread, else spawned: a fork copies held locks), and the
@@ -66,12 +67,14 @@ def _plan_data(policy: Any) -> dict[str, Any] | None:
 
 
 def run_one(scene: str, policy: str, duration: float | None = None, seed: int = 0,
-            dwell: float = 1.0) -> dict[str, Any]:
-    """One trial of a bundled scene (or a scenario path) with a policy by name."""
+            dwell: float = 1.0, dynamics: str = "ideal", load: str | None = None
+            ) -> dict[str, Any]:
+    """One trial of a bundled scene (or a scenario path) with a policy by name, both
+    joints on the emulator model ``dynamics`` carrying ``load``."""
     from ..policies import make_policy
     from .bounds import lower_bound_reporter
     from .scenario_file import bundled_scenarios, load_scenario
-    from .simulate import simulate
+    from .simulate import dynamics_options, simulate
 
     bundled = bundled_scenarios()
     scenario = load_scenario(bundled.get(scene, scene))
@@ -85,7 +88,8 @@ def run_one(scene: str, policy: str, duration: float | None = None, seed: int = 
         return {}
 
     result = simulate(scenario, pol, duration=duration, seed=seed, dwell=dwell,
-                      record_timeline=True, reporters=[lower_bound_reporter, series])
+                      record_timeline=True, reporters=[lower_bound_reporter, series],
+                      servo_options=dynamics_options(dynamics, load))
     summary = result.summary()
     for k in ("per_point_max_s", "per_point_max_observed_s"):
         summary.pop(k, None)
@@ -141,12 +145,17 @@ def _job(args: tuple) -> dict[str, Any]:
 
 def run_grid(scenes: Sequence[str] = SCENES, policies: Sequence[str] = POLICIES, *,
              duration: float | None = None, seed: int = 0, dwell: float = 1.0, jobs: int = 1,
-             progress: Progress | None = None) -> dict[str, Any]:
+             progress: Progress | None = None, dynamics: str = "ideal",
+             load: str | None = None) -> dict[str, Any]:
     """Every scene x policy trial; see the module docstring for the result's shape.
 
     ``progress(done, total, run)`` is called as each trial finishes (in completion order;
     the results are put back in grid order)."""
-    tasks = [(scene, policy, duration, seed, dwell) for scene in scenes for policy in policies]
+    from .simulate import dynamics_options
+
+    dynamics_options(dynamics, load)   # a bad name fails here, not in a worker
+    tasks = [(scene, policy, duration, seed, dwell, dynamics, load)
+             for scene in scenes for policy in policies]
     total = len(tasks)
     runs: dict[tuple[str, str], dict[str, Any]] = {}
     wall0 = time.perf_counter()
@@ -171,7 +180,7 @@ def run_grid(scenes: Sequence[str] = SCENES, policies: Sequence[str] = POLICIES,
             pool.shutdown(wait=True, cancel_futures=True)
 
     out: dict[str, Any] = {"schema": 1, "duration_s": None, "dwell_s": dwell, "seed": seed,
-                           "scenes": {}}
+                           "dynamics": dynamics, "load": load, "scenes": {}}
     for scene in scenes:
         entry: dict[str, Any] = {"policies": {}}
         for policy in policies:

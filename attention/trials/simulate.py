@@ -29,7 +29,7 @@ from ..summary import MetricsRecorder, RunResult
 from .scenario import Scenario
 from .scenario_file import load_scenario
 
-__all__ = ["Simulation", "build_fake_neck", "simulate"]
+__all__ = ["Simulation", "build_fake_neck", "dynamics_options", "simulate"]
 
 _RUNS = itertools.count(1)
 
@@ -58,6 +58,22 @@ def build_fake_neck(config: Any, clock: Any, *, seed: int = 0,
         unregister_bus(name)
         raise
     return neck, name
+
+
+def dynamics_options(dynamics: str = "ideal", load: str | None = None
+                     ) -> dict[str, dict[str, Any]]:
+    """``servo_options`` that put both joints on an emulator model (``ideal``, ``motor``)
+    carrying ``load`` (``horn``, ``camera``; the model's default when None). Both names
+    are checked here, so a bad one is a ``ValueError`` naming the allowed ones before
+    anything is built."""
+    from neck_driver.fake.dynamics import check_name
+    from neck_driver.fake.plant import load_by_name
+
+    opts: dict[str, Any] = {"dynamics": check_name(dynamics)}
+    if load is not None:
+        load_by_name(load)
+        opts["load"] = load
+    return {"pan": dict(opts), "tilt": dict(opts)}
 
 
 class Simulation:
@@ -134,6 +150,7 @@ def simulate(scenario: Scenario | str | Path, policy: Policy | str = "paper", *,
              duration: float | None = None, seed: int = 0, dwell: float = 1.0,
              tick: float = 0.025, record_timeline: bool = False,
              reporters: Sequence[Callable[[Simulation, Report], dict[str, Any]]] = (),
+             servo_options: dict[str, dict[str, Any]] | None = None,
              **server_options: Any) -> RunResult:
     """Run one trial in simulated time and return its metrics.
 
@@ -141,7 +158,8 @@ def simulate(scenario: Scenario | str | Path, policy: Policy | str = "paper", *,
     raises :class:`attention.trials.scenario_file.ScenarioError` before anything is built).
     ``duration`` overrides the scenario's. Each of ``reporters`` is called with the
     finished :class:`Simulation` and its report, before the stack is closed; the keys it
-    returns join the summary (e.g. a lower bound of the scene). ``server_options`` go to
+    returns join the summary (e.g. a lower bound of the scene). ``servo_options`` go to
+    :func:`build_fake_neck` (:func:`dynamics_options` for a model). ``server_options`` go to
     :class:`AttentionServer` (``arrive_tolerance``, ``watchdog_s``, ``rest``, ...).
     """
     if not isinstance(scenario, Scenario):
@@ -151,7 +169,8 @@ def simulate(scenario: Scenario | str | Path, policy: Policy | str = "paper", *,
         raise ValueError(f"duration must be > 0 s, got {duration}")
     wall0 = time.perf_counter()
     with Simulation(scenario, policy, seed=seed, dwell=dwell, tick=tick,
-                    record_timeline=record_timeline, **server_options) as sim:
+                    record_timeline=record_timeline, servo_options=servo_options,
+                    **server_options) as sim:
         report = sim.run(duration)
         wall = time.perf_counter() - wall0
         name = sim.policy.name or type(sim.policy).__name__

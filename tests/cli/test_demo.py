@@ -108,3 +108,34 @@ def test_a_drawing_that_fails_loses_no_result(tmp_path, capsys, monkeypatch):
     results = json.loads((out / "results.json").read_text())
     assert len(results["table"]) == len(SCENES) * len(POLICIES)
     assert results["figures"] == [] and not list(out.glob("*.png"))
+
+
+def test_the_grid_runs_on_the_model_it_is_given():
+    from attention.trials.experiments import run_grid
+
+    grids = {dyn: run_grid(("exp2_one_table",), ("paper",), duration=6.0, dynamics=dyn,
+                           load="camera" if dyn == "motor" else None)
+             for dyn in ("ideal", "motor")}
+    assert grids["motor"]["dynamics"] == "motor" and grids["motor"]["load"] == "camera"
+    assert grids["ideal"]["dynamics"] == "ideal" and grids["ideal"]["load"] is None
+    runs = {dyn: g["scenes"]["exp2_one_table"]["policies"]["paper"]["summary"]
+            for dyn, g in grids.items()}
+    # The motor model lags and settles late: the head's path is not the ideal one.
+    assert runs["motor"]["rotation_rad"] != runs["ideal"]["rotation_rad"]
+    with pytest.raises(ValueError):
+        run_grid(("exp2_one_table",), ("paper",), duration=1.0, dynamics="exact")
+
+
+def test_demo_load_without_the_motor_model_exits_2_before_any_trial(tmp_path, capsys,
+                                                                     monkeypatch):
+    import attention.trials.experiments
+
+    def no_trials(*a, **k):
+        raise AssertionError("a trial ran before --load was checked")
+
+    monkeypatch.setattr(attention.trials.experiments, "run_grid", no_trials)
+    assert main(["demo", "--out", str(tmp_path / "x"), "--quick", "--load", "camera"]) == 2
+    assert not (tmp_path / "x").exists()
+    with pytest.raises(SystemExit) as info:
+        main(["demo", "--out", str(tmp_path / "x"), "--quick", "--dynamics", "exact"])
+    assert info.value.code == 2

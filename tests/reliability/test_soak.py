@@ -3,7 +3,8 @@
 The soak compares the faulty runs with a fault-free baseline of the same invocation:
 ``attention_ratio`` in ``--json`` is max unattended (faults over fault-free) and the attend
 rate (faults over fault-free), and the verdict fails when either is outside its limit,
-as well as on anything unsafe or lost.
+as well as on anything unsafe or lost. The soak runs in a subprocess on the model its
+``--dynamics`` names, so these tests name theirs rather than take the suite's.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ import sys
 from pathlib import Path
 
 import pytest
+
+pytestmark = pytest.mark.ideal_only("runs the soak in a subprocess: names its model itself")
 
 SOAK = Path(__file__).resolve().parents[2] / "tools" / "soak.py"
 SHORT = ["--hours", "0.005", "--jobs", "1", "--vanish-every", "0", "--overload-every", "0",
@@ -52,3 +55,11 @@ def test_the_verdict_fails_when_attention_falls_outside_its_limits(generous):
     assert t["attention_ratio"] == s["attention_ratio"]
     assert code == 1 and t["ok"] is False and t["attention_ok"] is False
     assert not t["unsafe_written"] and t["lost"] == 0      # nothing else was wrong
+
+
+def test_the_soak_holds_on_the_motor_model():
+    code, s = soak("--dynamics", "motor", "--load", "camera", "--max-unattended-ratio", "100",
+                   "--min-attend-rate", "0")
+    assert (s["dynamics"], s["load"]) == ("motor", "camera")
+    assert code == 0 and s["ok"] is True and s["lost"] == 0 and not s["unsafe_written"]
+    assert s["attend_events"]["faults"] > 0 and s["attend_events"]["baseline"] > 0

@@ -10,7 +10,7 @@ from attention.policies import policy_names
 from attention.server import ServerListener
 from attention.trials.scenario import ScenarioPump
 from attention.trials.scenario_file import bundled_scenarios, load_scenario, parse_scenario
-from attention.trials.simulate import Simulation, simulate
+from attention.trials.simulate import Simulation, dynamics_options, simulate
 from neck_cli.main import build_parser, main
 
 KEYS = {"policy", "duration_s", "points", "attended", "unattended_s", "unattended_observed_s",
@@ -148,3 +148,38 @@ def test_a_failed_build_leaves_no_bus_behind(monkeypatch):
         Simulation(sc, "paper", no_such_option=1)
     with pytest.raises(KeyError):
         get_bus(f"attention-sim-{os.getpid()}-990001")
+
+
+@pytest.mark.ideal_only("names its models itself")
+def test_dynamics_options_put_both_joints_on_the_named_model():
+    sc = load_scenario(bundled_scenarios()["exp2_one_table"])
+    with Simulation(sc, "paper", servo_options=dynamics_options("motor", "camera")) as sim:
+        servos = [sim.bus.servo(j.id) for j in (sim.config.pan, sim.config.tilt)]
+        assert [s.dynamics_name for s in servos] == ["motor", "motor"]
+        assert [s.dynamics.load.name for s in servos] == ["camera", "camera"]
+    with pytest.raises(ValueError):
+        dynamics_options("exact")
+    with pytest.raises(ValueError):
+        dynamics_options("motor", "anvil")
+
+
+@pytest.mark.ideal_only("names its models itself")
+def test_cli_dynamics_motor_changes_the_trial(capsys):
+    runs = {}
+    for argv in ([], ["--dynamics", "motor", "--load", "camera"]):
+        assert main(["simulate", "exp2_one_table", "--duration", "8", "--json", *argv]) == 0
+        out = json.loads(capsys.readouterr().out)
+        runs[out["dynamics"]] = out
+    assert runs["ideal"]["load"] is None and runs["motor"]["load"] == "camera"
+    # The motor model lags its profile and settles late: the same schedule turns the head
+    # through a different path (not bit-for-bit the ideal one).
+    assert runs["motor"]["rotation_rad"] != runs["ideal"]["rotation_rad"]
+    assert runs["motor"]["attended"] > 0
+
+
+def test_cli_load_needs_the_motor_model(capsys):
+    assert main(["simulate", "exp2_one_table", "--duration", "3", "--load", "camera"]) == 2
+    with pytest.raises(SystemExit) as info:
+        main(["simulate", "exp2_one_table", "--dynamics", "nope"])
+    assert info.value.code == 2
+    assert capsys.readouterr().out == ""
