@@ -14,7 +14,7 @@ from neck_driver.bus import DynamixelBus, ServoInfo
 from neck_driver.clock import Clock
 from neck_driver.config import JOINTS, HeadConfig
 from neck_driver.configure import check_servos, write_eeprom
-from neck_driver.control_table import MS_PROFILE_ONGOING, Reg
+from neck_driver.control_table import MS_IN_POSITION, MS_PROFILE_ONGOING, Reg
 from neck_driver.errors import (
     CorruptPacket,
     EepromNotKept,
@@ -100,16 +100,20 @@ class ServoIO:
 
     def wait_until_at(self, goal: int, timeout_s: float, *, poll_s: float = 0.02,
                       tolerance: int = 3, on_poll: Callable[[int], None] | None = None) -> int:
-        """Poll until the profile ended and the horn rests within ``tolerance`` of ``goal``;
-        ``CalibrationError`` after ``timeout_s`` (the horn is then stopped where it is)."""
+        """Poll until the profile ended and the horn rests within ``tolerance`` of ``goal``
+        or where the servo itself reports In-Position (Moving Status bit 0): under a P-only
+        loop with friction a horn settles a few ticks short, inside the firmware's window
+        but outside ``tolerance``. ``CalibrationError`` after ``timeout_s`` (the horn is
+        then stopped where it is)."""
         deadline = self.clock.now() + timeout_s
         while True:
             m = self.motion()
             pos = m[Reg.PRESENT_POSITION]
             if on_poll is not None:
                 on_poll(pos)
-            if abs(pos - goal) <= tolerance and not m[Reg.MOVING] \
-                    and not m[Reg.MOVING_STATUS] & MS_PROFILE_ONGOING:
+            status = m[Reg.MOVING_STATUS]
+            there = abs(pos - goal) <= tolerance or status & MS_IN_POSITION
+            if there and not m[Reg.MOVING] and not status & MS_PROFILE_ONGOING:
                 return pos
             if self.clock.now() >= deadline:
                 self.hold()

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field, replace
 from neck_driver.bus import DynamixelBus
 from neck_driver.clock import Clock
 from neck_driver.config import JOINTS, HeadConfig
-from neck_driver.control_table import MS_PROFILE_ONGOING, Reg
+from neck_driver.control_table import MS_IN_POSITION, MS_PROFILE_ONGOING, Reg
 from neck_driver.neck import Neck
 from neck_driver.units import RAD_PER_TICK
 
@@ -87,14 +87,16 @@ def plan_moves(lo: float, hi: float, sizes_deg) -> tuple[float, list[float]]:
 
 def _arrive(neck: Neck, name: str, goal: float, t0: float, timeout_s: float, poll_s: float,
             tolerance: float) -> float:
-    """Measured duration of the move started at ``t0`` (see the module)."""
+    """Measured duration of the move started at ``t0`` (see the module): until the profile
+    ended and the joint rests within ``tolerance`` of ``goal`` or where its servo reports
+    In-Position (a horn held by friction short of the goal is there for its firmware)."""
     clock = neck.clock
     prev = t0
     while True:
         st = neck.state()
         js = st.joint(name)
-        if not js.moving and not js.moving_status & MS_PROFILE_ONGOING \
-                and abs(js.position - goal) <= tolerance:
+        there = abs(js.position - goal) <= tolerance or js.moving_status & MS_IN_POSITION
+        if there and not js.moving and not js.moving_status & MS_PROFILE_ONGOING:
             return (prev + st.timestamp) / 2.0 - t0
         if st.timestamp - t0 > timeout_s:
             raise CalibrationError(f"the {name} joint did not arrive at {goal:.3f} rad within "

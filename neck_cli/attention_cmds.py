@@ -4,7 +4,8 @@
                   [--dynamics {ideal,motor}] [--load {horn,camera}] [--json]
 
 SCENARIO is a scenario file or a bundled scene's name; the ``--policy`` choices come from
-the policy registry. A bad scenario or argument exits 2 before anything runs.
+the policy registry. A bad scenario or argument exits 2 before anything runs. Off the
+ideal model, the summary names the model and its load (``dynamics``, ``load``).
 """
 
 from __future__ import annotations
@@ -74,8 +75,10 @@ def run_simulate(args: argparse.Namespace) -> int:
                       reporters=summary_reporters(),
                       servo_options=dynamics_options(args.dynamics, args.load))
     summary = result.summary()
-    summary["dynamics"] = args.dynamics
-    summary["load"] = args.load or ("horn" if args.dynamics == "motor" else None)
+    if args.dynamics != "ideal":
+        # Only off the default: the default summary has the keys of ``neck run``'s.
+        summary["dynamics"] = args.dynamics
+        summary["load"] = args.load or "horn"
     if args.json:
         print(json.dumps(summary, sort_keys=False))
     else:

@@ -17,7 +17,7 @@ from .bus import DynamixelBus
 from .clock import Clock
 from .config import JOINTS, HeadConfig, default_config
 from .configure import Configurator
-from .control_table import Reg
+from .control_table import MS_IN_POSITION, MS_PROFILE_ONGOING, Reg
 from .errors import CorruptPacket, ServoTimeout
 from .joints import make_joint
 from .motion import MotionPlanner
@@ -183,16 +183,28 @@ class Neck:
             return self._motion.predict(from_pose, to_pose, velocity)
 
     def wait(self, timeout: float | None = None, poll_s: float = 0.02) -> NeckState:
-        """Sleep until the predicted arrival, then poll until neither joint moves."""
+        """Sleep until the predicted arrival, then poll until neither joint moves: each has
+        its profile over, the Moving flag clear, and either reports In-Position (Moving
+        Status bit 0) or has not moved since the last poll. Moving clears below the Moving
+        Threshold, while a real horn can still creep a dozen ticks into the firmware's
+        window; a joint held short (a stop, an alert, torque off) never gets there, and
+        stands still instead."""
         deadline = None if timeout is None else self.clock.now() + timeout
         delay = self.arrival - self.clock.now()
         if delay > 0:
             self.clock.sleep(delay if timeout is None else min(delay, timeout))
+        last: NeckState | None = None
         while True:
             st = self.state()
-            if not st.moving and not (st.pan.moving_status & 0x02) \
-                    and not (st.tilt.moving_status & 0x02):
-                return st
+            if not st.moving and not (st.pan.moving_status & MS_PROFILE_ONGOING) \
+                    and not (st.tilt.moving_status & MS_PROFILE_ONGOING):
+                if all(j.moving_status & MS_IN_POSITION
+                       or (last is not None and j.ticks == last.joint(n).ticks)
+                       for n, j in (("pan", st.pan), ("tilt", st.tilt))):
+                    return st
+                last = st
+            else:
+                last = None
             if deadline is not None and self.clock.now() >= deadline:
                 return st
             self.clock.sleep(poll_s)

@@ -169,8 +169,8 @@ def test_cli_dynamics_motor_changes_the_trial(capsys):
     for argv in ([], ["--dynamics", "motor", "--load", "camera"]):
         assert main(["simulate", "exp2_one_table", "--duration", "8", "--json", *argv]) == 0
         out = json.loads(capsys.readouterr().out)
-        runs[out["dynamics"]] = out
-    assert runs["ideal"]["load"] is None and runs["motor"]["load"] == "camera"
+        runs[out.get("dynamics", "ideal")] = out
+    assert "load" not in runs["ideal"] and runs["motor"]["load"] == "camera"
     # The motor model lags its profile and settles late: the same schedule turns the head
     # through a different path (not bit-for-bit the ideal one).
     assert runs["motor"]["rotation_rad"] != runs["ideal"]["rotation_rad"]
