@@ -26,10 +26,12 @@ counts those per reason.
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import threading
 import time
+from dataclasses import dataclass
 
 import pytest
 
@@ -110,6 +112,37 @@ def pytest_terminal_summary(terminalreporter, config):
         terminalreporter.write_line(
             f"ideal-only (not run on motor): {sum(seen.values())} tests; "
             + "; ".join(f"{n} {reason}" for reason, n in sorted(seen.items())))
+
+
+@dataclass(frozen=True)
+class Slack:
+    """What the model a test runs on adds to the exact model's tolerances, measured on
+    the motor model with the ``camera`` load (docs/design.md, Motor model: what code
+    running on motor must allow for)."""
+
+    rest_ticks: float   # a joint at rest may lie this much further from its goal
+    settle_s: float     # In-Position may come this long after the profile's end, and a
+    #                     re-planned arrival this much after the host's prediction
+    exact_replan: bool  # a goal sent mid-move re-plans from the state the host predicted
+
+    @property
+    def rest_rad(self) -> float:
+        return self.rest_ticks * 2 * math.pi / 4096
+
+
+# motor: the In-Position window is 10 ticks and In-Position comes at most 70 ms after the
+# profile's end (the moves of tests/neck_driver/test_neck.py, both profiles, XL430 with the
+# camera load; 38 ms on a bare horn); friction then leaves the horn 4-5 ticks short. A
+# goal sent mid-move re-plans from the lagging horn, not from the host's plan: arrivals
+# 11-73 ms after the prediction for a goal sent at or near rest, 0.1-0.8 s off for a fast
+# joint reversed or given a duration (tests/neck_driver/test_moves_midway.py).
+SLACK = {"ideal": Slack(0.0, 0.0, True), "motor": Slack(10.0, 0.1, False)}
+
+
+@pytest.fixture
+def slack(emulator_dynamics) -> Slack:
+    """The tolerances the test's model adds (none on ``ideal``)."""
+    return SLACK[emulator_dynamics]
 
 
 @pytest.fixture(autouse=True)

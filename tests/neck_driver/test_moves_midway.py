@@ -10,7 +10,10 @@ Each case: a first move, then, before it ends, a new goal that reverses or short
 joint's move (sometimes a third one). The head's trajectory, sampled through ``Neck.state()``
 every few ms of simulated time, must stay within (a) the span of the start position and the
 goals (a small tolerance: Present Position is whole ticks) and (b) the joint limits, and
-(c) the arrival ``move_to`` returns must be the emulator's.
+(c) the arrival ``move_to`` returns must be the emulator's. On the motor model (a) and (b)
+allow for the In-Position window and (c) does not hold: the servo re-plans from where its
+lagging horn is, which the host does not know (``slack`` in tests/conftest.py); the
+arrivals of single re-plans are then checked within the settle slack.
 """
 
 from __future__ import annotations
@@ -89,7 +92,8 @@ def _run(emulated, cfg, goals, times, *, velocity=None, durations=None, start=No
     return trace, begin, accepted, arrival, emulated_arrival, final
 
 
-def _check(cfg, trace, start, goals, arrival, emulated_arrival, final, arrival_tol):
+def _check(cfg, trace, start, goals, arrival, emulated_arrival, final, arrival_tol,
+           slack):
     for k, name in enumerate(("pan", "tilt")):
         span = [start[k]] + [g[k] for g in goals]
         lo, hi = min(span), max(span)
@@ -97,17 +101,20 @@ def _check(cfg, trace, start, goals, arrival, emulated_arrival, final, arrival_t
         low, high = min(seen), max(seen)
         joint = cfg.joint(name)
         # (b) never beyond the joint limits
-        assert joint.min - LIMIT_TOL <= low and high <= joint.max + LIMIT_TOL, \
+        assert joint.min - LIMIT_TOL - slack.rest_rad <= low \
+            and high <= joint.max + LIMIT_TOL + slack.rest_rad, \
             f"{name} left its limits [{joint.min}, {joint.max}]: reached [{low:.4f}, {high:.4f}]"
         # (a) never beyond the span of the start and the goals
-        assert lo - RANGE_TOL <= low and high <= hi + RANGE_TOL, \
+        assert lo - RANGE_TOL - slack.rest_rad <= low and high <= hi + RANGE_TOL + slack.rest_rad, \
             f"{name} overshot: went over [{low:.4f}, {high:.4f}], span [{lo:.4f}, {hi:.4f}]"
         if goals:
-            assert final.position[k] == pytest.approx(goals[-1][k], abs=RAD_PER_TICK)
+            assert final.position[k] == pytest.approx(goals[-1][k],
+                                                      abs=RAD_PER_TICK + slack.rest_rad)
     assert not final.moving
     if goals:
         # (c) the arrival move_to predicted is the emulated servo's
-        assert arrival == pytest.approx(emulated_arrival, abs=arrival_tol), \
+        assert arrival == pytest.approx(emulated_arrival, abs=arrival_tol) \
+            or not slack.exact_replan, \
             f"predicted arrival {arrival:.4f} s, emulated {emulated_arrival:.4f} s"
 
 
@@ -136,36 +143,36 @@ CASES = {
 
 @pytest.mark.parametrize("profile", ["velocity", "time"])
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_a_goal_sent_mid_move_neither_overshoots_nor_mispredicts(emulated, profile, case):
+def test_a_goal_sent_mid_move_neither_overshoots_nor_mispredicts(emulated, profile, case, slack):
     goals, times, kwargs = CASES[case]
     cfg = _cfg(profile)
     trace, start, accepted, arrival, emulated_arrival, final = _run(emulated, cfg, goals,
                                                                     times, **kwargs)
     assert accepted == goals
-    _check(cfg, trace, start, goals, arrival, emulated_arrival, final, ARRIVAL_TOL)
+    _check(cfg, trace, start, goals, arrival, emulated_arrival, final, ARRIVAL_TOL, slack)
 
 
 @pytest.mark.parametrize("profile", ["velocity", "time"])
-def test_a_reversed_joint_with_a_zero_offset(emulated, profile):
+def test_a_reversed_joint_with_a_zero_offset(emulated, profile, slack):
     cfg = _cfg(profile, reverse=True, zero_offset=150, min=-1.5, max=1.5)
     goals = [(1.5, 0.1), (1.0, -1.2), (-0.2, 0.0)]
     trace, start, accepted, arrival, emulated_arrival, final = _run(
         emulated, cfg, goals, [0.6, 0.8])
-    _check(cfg, trace, start, goals, arrival, emulated_arrival, final, ARRIVAL_TOL)
+    _check(cfg, trace, start, goals, arrival, emulated_arrival, final, ARRIVAL_TOL, slack)
 
 
-def test_the_reported_repro_arrives_when_predicted(emulated):
+def test_the_reported_repro_arrives_when_predicted(emulated, slack):
     # The report: 7.7 s against 0.6 s predicted. Here: pan at full speed, 0.75 rad out,
     # sent to 0.9 (too close to stop at full acceleration) while tilt gets a long move.
     # Before the fix: 6.9 s against 0.88 s, and pan swung to 2.06 rad (max 1.9).
     trace, start, accepted, arrival, emulated_arrival, final = _run(
         emulated, _cfg(), [(1.8, 0.1), (0.9, -1.2)], [0.5], poll=False)
     assert emulated_arrival < 0.5 + 1.5
-    assert arrival == pytest.approx(emulated_arrival, abs=ARRIVAL_TOL)
+    assert arrival == pytest.approx(emulated_arrival, abs=ARRIVAL_TOL + slack.settle_s)
     assert max(s.pan.position for s in trace) <= 1.8
 
 
-def test_a_duration_a_moving_joint_cannot_meet_is_refused(emulated):
+def test_a_duration_a_moving_joint_cannot_meet_is_refused(emulated, slack):
     url, fake, clock = emulated()
     with Neck.connect(url, clock=clock) as neck:
         neck.move_to(1.8, 0.0)
@@ -176,37 +183,38 @@ def test_a_duration_a_moving_joint_cannot_meet_is_refused(emulated):
         assert len(fake.history) == n
         arrival = neck.move_to(-1.0, 0.0, duration=2.0)
         assert arrival - clock.now() == pytest.approx(2.0, abs=0.02)
-        assert arrival == pytest.approx(fake.servo(1).arrival_time, abs=ARRIVAL_TOL)
+        assert arrival == pytest.approx(fake.servo(1).arrival_time,
+                                        abs=ARRIVAL_TOL + slack.settle_s)
 
 
 @pytest.mark.parametrize("profile", ["velocity", "time"])
-def test_stop_mid_move_then_a_new_goal(emulated, profile):
+def test_stop_mid_move_then_a_new_goal(emulated, profile, slack):
     url, fake, clock = emulated()
     with Neck.connect(url, _cfg(profile), clock=clock) as neck:
         neck.move_to(1.8, 0.0)
         clock.advance(0.5)
         held = neck.stop()
         # stop() holds where it read the head: a joint still moving brakes and comes back
-        assert neck.arrival == pytest.approx(fake.servo(1).arrival_time, abs=ARRIVAL_TOL)
+        assert neck.arrival == pytest.approx(fake.servo(1).arrival_time, abs=ARRIVAL_TOL + slack.settle_s)
         clock.advance(0.05)     # still braking
         arrival = neck.move_to(held.pan.position - 0.05, -1.0)
         assert arrival == pytest.approx(max(fake.servo(i).arrival_time for i in (1, 2)),
-                                        abs=ARRIVAL_TOL)
+                                        abs=ARRIVAL_TOL + slack.settle_s)
         trace = []
-        _sample(neck, clock, arrival + 0.3, trace, 0.002)
+        _sample(neck, clock, arrival + 0.3 + slack.settle_s, trace, 0.002)
         assert max(s.pan.position for s in trace) <= 1.8
         assert trace[-1].pan.position == pytest.approx(held.pan.position - 0.05,
-                                                       abs=RAD_PER_TICK)
+                                                       abs=RAD_PER_TICK + slack.rest_rad)
 
 
-def test_at_rest_moves_are_still_synchronised(emulated):
+def test_at_rest_moves_are_still_synchronised(emulated, slack):
     url, fake, clock = emulated()
     with Neck.connect(url, clock=clock) as neck:
         a1 = neck.move_to(1.0, 0.3)
         clock.set(a1 + 0.01)
         a2 = neck.move_to(-0.5, -0.2)
         ends = [fake.servo(i).arrival_time for i in (1, 2)]
-        assert max(ends) == pytest.approx(a2, abs=ARRIVAL_TOL)
+        assert max(ends) == pytest.approx(a2, abs=ARRIVAL_TOL + slack.settle_s)
         assert abs(ends[0] - ends[1]) < 0.03 * (a2 - clock.now()) + 0.003
         # the shorter joint kept its scaled acceleration: same normalised trajectory
         assert fake.servo(2).get(Reg.PROFILE_ACCELERATION) < \
@@ -247,7 +255,7 @@ def _poses(cfg):
 @settings(max_examples=80, deadline=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(data=st.data(), profile=st.sampled_from(["velocity", "time"]))
-def test_random_goals_sent_mid_move_never_overshoot(emulated, data, profile):
+def test_random_goals_sent_mid_move_never_overshoot(emulated, data, profile, slack):
     cfg = _cfg(profile)
     goals = data.draw(st.lists(_poses(cfg), min_size=2, max_size=3), label="goals")
     # interruption k comes after a fraction of the time the previous move needs from rest
@@ -269,4 +277,4 @@ def test_random_goals_sent_mid_move_never_overshoot(emulated, data, profile):
     trace, start, accepted, arrival, emulated_arrival, final = _run(
         emulated, cfg, goals, times, velocity=velocity, durations=durations, step=0.005,
         poll=poll)
-    _check(cfg, trace, start, accepted, arrival, emulated_arrival, final, ARRIVAL_TOL)
+    _check(cfg, trace, start, accepted, arrival, emulated_arrival, final, ARRIVAL_TOL, slack)

@@ -190,7 +190,7 @@ def test_one_sync_write_per_move_and_one_round_trip_per_state(head):
     ((1.2, -0.8), {}), ((-1.5, 0.5), {"velocity": 1.0}), ((0.4, 0.0), {"duration": 1.5}),
     ((0.01, -0.02), {}), ((1.9, -1.3), {"velocity": 0.5}),
 ])
-def test_predicted_arrival_matches_the_emulated_motion(emulated, profile, move):
+def test_predicted_arrival_matches_the_emulated_motion(emulated, profile, move, slack):
     (pan, tilt), kwargs = move
     url, fake, clock = emulated()
     with Neck.connect(url, _cfg(profile), clock=clock) as neck:
@@ -213,11 +213,11 @@ def test_predicted_arrival_matches_the_emulated_motion(emulated, profile, move):
             clock.set(t0 + 0.5 * (arrival - t0))
             mid = neck.state()
             assert mid.pan.moving_status & 0x02 or mid.tilt.moving_status & 0x02
-        clock.set(arrival + 0.001)
+        clock.set(arrival + 0.001 + slack.settle_s)
         st = neck.state()
         assert not st.moving
-        assert st.pan.position == pytest.approx(pan, abs=RAD_PER_TICK)
-        assert st.tilt.position == pytest.approx(tilt, abs=RAD_PER_TICK)
+        assert st.pan.position == pytest.approx(pan, abs=RAD_PER_TICK + slack.rest_rad)
+        assert st.tilt.position == pytest.approx(tilt, abs=RAD_PER_TICK + slack.rest_rad)
 
 
 def test_timing_excess_is_added_to_the_prediction(emulated):
@@ -241,28 +241,30 @@ def test_predict_move_time_sends_nothing(head):
         neck.predict_move_time((0.0, 0.0), (5.0, 0.0))
 
 
-def test_chained_moves_start_from_the_estimated_position(head):
+def test_chained_moves_start_from_the_estimated_position(head, slack):
     neck, fake, clock = head
     a1 = neck.move_to(1.0, 0.0)
     clock.set(a1 + 0.01)
     a2 = neck.move_to(-1.0, 0.0)   # no state() in between: the estimate is the plan
-    assert fake.servo(1).arrival_time == pytest.approx(a2, abs=0.003)
+    # (a lagging horn re-plans from where it is, not where the plan put it: 22 ms later
+    # on motor)
+    assert fake.servo(1).arrival_time == pytest.approx(a2, abs=0.003 + slack.settle_s)
 
 
-def test_reverse_and_zero_offset_reach_the_wire(emulated):
+def test_reverse_and_zero_offset_reach_the_wire(emulated, slack):
     url, fake, clock = emulated()
     cfg = _cfg(pan={"reverse": True, "zero_offset": 100, "min": -1.5, "max": 1.5})
     with Neck.connect(url, cfg, clock=clock) as neck:
         arrival = neck.move_to(0.5, 0.0)
         assert fake.goal_history[-2].goal == 2048 + 100 - round(0.5 / RAD_PER_TICK)
-        clock.set(arrival + 0.01)
-        assert neck.state().pan.position == pytest.approx(0.5, abs=RAD_PER_TICK)
+        clock.set(arrival + 0.01 + slack.settle_s)
+        assert neck.state().pan.position == pytest.approx(0.5, abs=RAD_PER_TICK + slack.rest_rad)
         lo, hi = cfg.pan.units.tick_range(-1.5, 1.5)
         assert (fake.servo(1).get(Reg.MIN_POSITION_LIMIT),
                 fake.servo(1).get(Reg.MAX_POSITION_LIMIT)) == (lo, hi)
 
 
-def test_alert_is_reported_blocks_moves_and_recover_clears_it(head):
+def test_alert_is_reported_blocks_moves_and_recover_clears_it(head, slack):
     neck, fake, clock = head
     fake.servo(2).trip_alert(HW_OVERLOAD)
     st = neck.state()
@@ -277,8 +279,8 @@ def test_alert_is_reported_blocks_moves_and_recover_clears_it(head):
     assert fake.servo(2).torque and fake.servo(2).hardware_error == 0
     assert neck.state().tilt.hardware_error == 0
     arrival = neck.move_to(0.5, 0.1)
-    clock.set(arrival + 0.01)
-    assert neck.state().tilt.position == pytest.approx(0.1, abs=RAD_PER_TICK)
+    clock.set(arrival + 0.01 + slack.settle_s)
+    assert neck.state().tilt.position == pytest.approx(0.1, abs=RAD_PER_TICK + slack.rest_rad)
 
 
 def test_stop_holds_the_present_position(head):
@@ -312,7 +314,7 @@ def test_torque_off_on_and_torque_disabled(head):
     assert fake.servo(1).torque and not fake.servo(2).torque
 
 
-def test_bus_watchdog_is_armed_and_rearmed_after_silence(head):
+def test_bus_watchdog_is_armed_and_rearmed_after_silence(head, slack):
     neck, fake, clock = head
     neck.set_watchdog(0.1)
     assert fake.servo(1).get(Reg.BUS_WATCHDOG) == 5
@@ -320,10 +322,10 @@ def test_bus_watchdog_is_armed_and_rearmed_after_silence(head):
     fake.servo(1).sync(clock.now())
     assert fake.servo(1).get(Reg.BUS_WATCHDOG) == -1  # expired: goals would be refused
     arrival = neck.move_to(0.6, 0.0)
-    while clock.now() < arrival + 0.01:   # keep talking, or the watchdog stops it again
+    while clock.now() < arrival + 0.01 + slack.settle_s:   # keep talking, or the watchdog stops it again
         clock.advance(0.05)
         st = neck.state()
-    assert st.pan.position == pytest.approx(0.6, abs=RAD_PER_TICK)
+    assert st.pan.position == pytest.approx(0.6, abs=RAD_PER_TICK + slack.rest_rad)
     clock.advance(0.5)
     fake.servo(1).sync(clock.now())
     assert fake.servo(1).get(Reg.BUS_WATCHDOG) == -1
@@ -358,14 +360,14 @@ def test_connect_without_apply_changes_nothing(emulated):
     assert writes == []
 
 
-def test_rest_pose_and_wait(head):
+def test_rest_pose_and_wait(head, slack):
     neck, fake, clock = head
     neck.move_to(1.0, -1.0)
     st = neck.wait()
-    assert st.pan.position == pytest.approx(1.0, abs=RAD_PER_TICK) and not st.moving
+    assert st.pan.position == pytest.approx(1.0, abs=RAD_PER_TICK + slack.rest_rad) and not st.moving
     neck.rest()
     st = neck.wait()
-    assert st.position == pytest.approx((0.0, 0.0), abs=RAD_PER_TICK)
+    assert st.position == pytest.approx((0.0, 0.0), abs=RAD_PER_TICK + slack.rest_rad)
 
 
 def test_time_based_profile_needs_firmware_42(emulated):
@@ -377,7 +379,7 @@ def test_time_based_profile_needs_firmware_42(emulated):
     Neck.connect(url, _cfg("velocity"), clock=clock).close()
 
 
-def test_connect_restores_status_return_level(emulated):
+def test_connect_restores_status_return_level(emulated, slack):
     from neck_driver.fake import EmulatedServo
     url, fake, clock = emulated([EmulatedServo(1, registers={Reg.STATUS_RETURN_LEVEL: 0}),
                                  EmulatedServo(2, registers={Reg.STATUS_RETURN_LEVEL: 1})])
@@ -385,5 +387,5 @@ def test_connect_restores_status_return_level(emulated):
         assert fake.servo(1).get(Reg.STATUS_RETURN_LEVEL) == 2
         assert fake.servo(2).get(Reg.STATUS_RETURN_LEVEL) == 2
         arrival = neck.move_to(0.3, 0.3)
-        clock.set(arrival + 0.01)
-        assert neck.state().position == pytest.approx((0.3, 0.3), abs=RAD_PER_TICK)
+        clock.set(arrival + 0.01 + slack.settle_s)
+        assert neck.state().position == pytest.approx((0.3, 0.3), abs=RAD_PER_TICK + slack.rest_rad)

@@ -37,7 +37,7 @@ def _writes(fake, since):
     return [h for h in _history(fake, since) if h.instruction.instruction in WRITE_INSTRUCTIONS]
 
 
-def test_connect_refuses_a_torque_on_joint_outside_the_new_limits_before_writing(emulated):
+def test_connect_refuses_a_torque_on_joint_outside_the_new_limits_before_writing(emulated, slack):
     url, fake, clock = emulated()
     with Neck.connect(url, clock=clock) as neck:
         clock.set(neck.move_to(1.5, 0.0) + 0.5)
@@ -49,21 +49,21 @@ def test_connect_refuses_a_torque_on_joint_outside_the_new_limits_before_writing
             Neck.connect(url, narrow, clock=clock, torque=torque)
         assert isinstance(e.value, LimitError)
         assert (e.value.joint, e.value.servo_id, e.value.ticks) == ("pan", 1, ticks)
-        assert e.value.value == pytest.approx(1.5, abs=RAD_PER_TICK)
+        assert e.value.value == pytest.approx(1.5, abs=RAD_PER_TICK + slack.rest_rad)
         assert e.value.allowed == (narrow.pan.min, 1.0)
     assert _writes(fake, since) == [] and len(fake.goal_history) == goals
     assert fake.servo(1).get(Reg.MAX_POSITION_LIMIT) == 3286 and fake.servo(1).torque
     # inside the new range it is applied, and the head holds where it is
     with Neck.connect(url, _cfg(pan={"max": 1.6}), clock=clock) as neck:
         clock.advance(2.0)
-        assert neck.state().pan.ticks == ticks
+        assert abs(neck.state().pan.ticks - ticks) <= slack.rest_ticks   # no jump (a creep)
     # pan: the hold after writing its EEPROM, then connect's torque_on hold; both in place
     assert [g.goal for g in list(fake.goal_history)[goals:] if g.servo_id == 1] == [ticks] * 2
     assert fake.servo(1).get(Reg.MAX_POSITION_LIMIT) == 3091 and fake.servo(1).torque
 
 
 def test_torque_on_brings_a_limp_joint_outside_its_limits_back_and_never_holds_it_there(
-        emulated):
+        emulated, slack):
     url, fake, clock = emulated()
     neck = Neck.connect(url, clock=clock)
     neck.torque_off()
@@ -74,9 +74,9 @@ def test_torque_on_brings_a_limp_joint_outside_its_limits_back_and_never_holds_i
         assert fake.servo(1).torque
         assert neck.arrival > clock.now()
         st = neck.wait(timeout=5.0)
-        assert st.pan.ticks == 3286 and not st.moving
+        assert abs(st.pan.ticks - 3286) <= slack.rest_ticks and not st.moving
         assert neck.move_to(0.0, 0.0) > clock.now()   # moves plan from where it is
-        assert neck.wait(timeout=5.0).pan.ticks == 2048
+        assert abs(neck.wait(timeout=5.0).pan.ticks - 2048) <= slack.rest_ticks
     sent = [g.goal for g in list(fake.goal_history)[goals:] if g.servo_id == 1]
     lo, hi = default_config().pan.units.tick_range(*default_config().pan.limits)
     assert hi == 3286 and sent and all(lo <= g <= hi for g in sent)  # never outside them
@@ -152,7 +152,7 @@ def test_apply_leaves_a_joint_limp_when_its_new_frame_puts_it_outside_its_limits
         assert neck.state().pan.ticks == 3000 and pan.torque
 
 
-def test_torque_on_arrival_covers_a_torque_on_joint_its_hold_brings_back(emulated):
+def test_torque_on_arrival_covers_a_torque_on_joint_its_hold_brings_back(emulated, slack):
     from neck_driver.clock import SimClock
     from neck_driver.fake import EmulatedServo
     clock = SimClock()
@@ -165,12 +165,13 @@ def test_torque_on_arrival_covers_a_torque_on_joint_its_hold_brings_back(emulate
         assert neck.arrival == pytest.approx(pan.arrival_time, abs=0.05)
         assert neck.arrival >= tilt.arrival_time - 0.05
         st = neck.wait(timeout=5.0)
-        assert (st.pan.ticks, st.tilt.ticks) == (3286, 2439)
+        assert abs(st.pan.ticks - 3286) <= slack.rest_ticks
+        assert abs(st.tilt.ticks - 2439) <= slack.rest_ticks
     finally:
         neck.close()
 
 
-def test_apply_with_nothing_to_write_brings_a_torque_on_joint_outside_back(emulated):
+def test_apply_with_nothing_to_write_brings_a_torque_on_joint_outside_back(emulated, slack):
     url, fake, clock = emulated()
     neck = Neck.connect(url, clock=clock)
     neck.torque_off()
@@ -181,12 +182,12 @@ def test_apply_with_nothing_to_write_brings_a_torque_on_joint_outside_back(emula
     with Neck.connect(url, clock=clock, torque=False) as neck:   # neck config --apply
         assert neck.applied == {"pan": {}, "tilt": {}}
         assert neck.arrival > clock.now()
-        assert neck.wait(timeout=5.0).pan.ticks == 3286
+        assert abs(neck.wait(timeout=5.0).pan.ticks - 3286) <= slack.rest_ticks
     sent = [g.goal for g in list(fake.goal_history)[goals:] if g.servo_id == 1]
     assert sent and all(g <= 3286 for g in sent) and fake.servo(1).torque
 
 
-def test_apply_allows_a_torque_on_joint_a_tick_or_two_past_the_new_limit(emulated):
+def test_apply_allows_a_torque_on_joint_a_tick_or_two_past_the_new_limit(emulated, slack):
     from neck_driver.joints import HOLD_SLACK_TICKS
     assert HOLD_SLACK_TICKS == 2
     url, fake, clock = emulated()
@@ -200,7 +201,8 @@ def test_apply_allows_a_torque_on_joint_a_tick_or_two_past_the_new_limit(emulate
         with Neck.connect(url, cfg, clock=clock, torque=False) as neck:
             assert fake.servo(1).get(Reg.MAX_POSITION_LIMIT) == ticks - past
             clock.advance(1.0)
-            assert neck.state().pan.ticks == ticks - past   # clamped to the limit
+            # clamped to the limit (the goal; friction can hold a horn 2 ticks from it)
+            assert abs(neck.state().pan.ticks - (ticks - past)) <= slack.rest_ticks
         assert all(g.goal <= ticks - past for g in list(fake.goal_history)[goals:]
                    if g.servo_id == 1)
         with Neck.connect(url, cfg, clock=clock, torque=False) as neck:

@@ -41,7 +41,7 @@ def test_the_budget_counts_bytes_still_on_the_wire_from_a_packet_without_reply()
         port.closePort()
 
 
-def test_a_state_read_after_a_move_does_not_time_out_at_57600(emulated):
+def test_a_state_read_after_a_move_does_not_time_out_at_57600(emulated, slack):
     from neck_driver.fake import EmulatedServo
     url, fake, clock = emulated([EmulatedServo(1, baud=57600, return_delay=0),
                                  EmulatedServo(2, baud=57600, return_delay=0)], wire_time=True)
@@ -49,14 +49,14 @@ def test_a_state_read_after_a_move_does_not_time_out_at_57600(emulated):
         for k in range(4):
             arrival = neck.move_to(0.2 * k, -0.1 * k)
             neck.state()                  # the 25-byte Sync Read of both servos
-        clock.set(arrival + 0.05)
-        assert neck.state().position == pytest.approx((0.6, -0.3), abs=RAD_PER_TICK)
+        clock.set(arrival + 0.05 + slack.settle_s)
+        assert neck.state().position == pytest.approx((0.6, -0.3), abs=RAD_PER_TICK + slack.rest_rad)
         assert neck.counters["timeouts"] == 0
 
 
 # -- Bus Watchdog (98): after expiry goal writes are refused until 0 is written -----------------
 
-def test_a_move_after_a_status_poll_that_ended_a_silence_is_not_lost(emulated):
+def test_a_move_after_a_status_poll_that_ended_a_silence_is_not_lost(emulated, slack):
     # e-manual, Bus Watchdog: once it expired, Goal Position is read-only (Data Range Error)
     # until 0 is written; a Sync Write gets no status, so only the driver can notice.
     url, fake, clock = emulated()
@@ -64,10 +64,10 @@ def test_a_move_after_a_status_poll_that_ended_a_silence_is_not_lost(emulated):
         clock.advance(0.5)                # the host was silent: the watchdog expired
         neck.state()                      # the first thing it does again is a poll
         arrival = neck.move_to(0.6, 0.0)
-        while clock.now() < arrival + 0.01:
+        while clock.now() < arrival + 0.01 + slack.settle_s:
             clock.advance(0.05)
             st = neck.state()
-        assert st.pan.position == pytest.approx(0.6, abs=RAD_PER_TICK)
+        assert st.pan.position == pytest.approx(0.6, abs=RAD_PER_TICK + slack.rest_rad)
         assert fake.servo(1).get(Reg.BUS_WATCHDOG) == 5
 
 
@@ -103,7 +103,7 @@ def test_a_reboot_is_sent_once_even_when_its_status_is_lost(emulated, monkeypatc
     assert _reboots(fake) == 1
 
 
-def test_recover_goes_on_when_the_status_of_its_reboot_is_lost(emulated, monkeypatch):
+def test_recover_goes_on_when_the_status_of_its_reboot_is_lost(emulated, monkeypatch, slack):
     from neck_driver.control_table import HW_OVERLOAD
     url, fake, clock = emulated()
     with Neck.connect(url, clock=clock) as neck:
@@ -114,8 +114,8 @@ def test_recover_goes_on_when_the_status_of_its_reboot_is_lost(emulated, monkeyp
         assert _reboots(fake) == 1
         assert fake.servo(1).hardware_error == 0 and fake.servo(1).torque
         arrival = neck.move_to(0.3, 0.0)
-        clock.set(arrival + 0.01)
-        assert neck.state().pan.position == pytest.approx(0.3, abs=RAD_PER_TICK)
+        clock.set(arrival + 0.01 + slack.settle_s)
+        assert neck.state().pan.position == pytest.approx(0.3, abs=RAD_PER_TICK + slack.rest_rad)
 
 
 # -- time-based profile registers: 0 ~ 32737 ms (e-manual, Profile Velocity 112 / Accel 108) --
@@ -125,7 +125,7 @@ def _time_based():
     return _at(1_000_000, retries=2, profile=TIME_BASED)
 
 
-def test_a_time_based_move_longer_than_32737_ms_is_refused_before_the_wire(emulated):
+def test_a_time_based_move_longer_than_32737_ms_is_refused_before_the_wire(emulated, slack):
     from neck_driver import profile as prof
     from neck_driver.errors import LimitError
     assert prof.time_profile_for_duration(0.5, 32.75, 8.0) is None
@@ -139,8 +139,8 @@ def test_a_time_based_move_longer_than_32737_ms_is_refused_before_the_wire(emula
         assert len(fake.history) == n
         arrival = neck.move_to(0.5, 0.0, duration=32.7)
         assert fake.servo(1).get(Reg.PROFILE_VELOCITY) == 32700
-        clock.set(arrival + 0.01)
-        assert neck.state().pan.position == pytest.approx(0.5, abs=RAD_PER_TICK)
+        clock.set(arrival + 0.01 + slack.settle_s)
+        assert neck.state().pan.position == pytest.approx(0.5, abs=RAD_PER_TICK + slack.rest_rad)
 
 
 def test_the_emulator_refuses_time_based_profile_registers_above_32737(emulated):
