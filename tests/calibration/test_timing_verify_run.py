@@ -28,23 +28,29 @@ ONE_DEGREE = math.radians(1.0)
 V, A = velocity_cap_units(2.0), acceleration_cap_units(8.0)   # the demo head's caps
 
 
-def test_timing_matches_the_emulators_profile(head, clock):
+def test_timing_matches_the_emulators_profile(head, clock, slack):
     fb, bus, _ = head()
     result = measure_timing(bus, default_config(), Person(), clock, poll_s=0.005)
     for _name, t in result.joints.items():
         assert len(t.moves) >= 6
         for m in t.moves:
             d = round(m.distance * 4096 / (2 * math.pi))
-            assert m.predicted_s == pytest.approx(profile_time(d, V, A, velocity_limit=V),
-                                                  abs=0.002)
-            assert -0.003 <= m.excess_s <= 0.005
-        assert 0.0 <= t.excess_s <= 0.005
+            # The driver plans from where the horn is: on motor up to the rest slack away
+            # from the previous goal, so the distance it plans is d give or take that.
+            r = round(slack.rest_ticks)
+            fastest = profile_time(max(d - r, 0), V, A, velocity_limit=V)
+            slowest = profile_time(d + r, V, A, velocity_limit=V)
+            assert fastest - 0.002 <= m.predicted_s <= slowest + 0.002
+            assert -0.003 <= m.excess_s <= 0.005 + slack.settle_s
+        assert 0.0 <= t.excess_s <= 0.005 + slack.settle_s
+        if slack.settle_s:      # the motor model lags its profile: the step measures it
+            assert t.excess_s > 0.005
     for s in fb.servos:     # back where it started, torque and profile as found
-        assert abs(s.physical_position - 2048) <= 3 and not s.torque
+        assert abs(s.physical_position - 2048) <= 3 + slack.rest_ticks and not s.torque
         assert s.get(Reg.PROFILE_VELOCITY) == 0
 
 
-def test_timing_measures_a_servo_slower_than_its_profile(head, clock, monkeypatch):
+def test_timing_measures_a_servo_slower_than_its_profile(head, clock, monkeypatch, slack):
     real = fake_servo.velocity_profile
 
     def slow(velocity, acceleration, limit):   # the "real" servo reaches 80 % of V
@@ -59,7 +65,7 @@ def test_timing_measures_a_servo_slower_than_its_profile(head, clock, monkeypatc
     for m in moves:
         d = m.distance * 4096 / (2 * math.pi)
         truth = plan(0.0, 0.0, 0.0, d, V * VELOCITY_UNIT * 0.8, A * ACCELERATION_UNIT).end
-        assert m.measured_s == pytest.approx(truth, abs=0.004)
+        assert m.measured_s == pytest.approx(truth, abs=0.004 + slack.settle_s)
     worst = max(m.excess_s for m in moves)
     assert worst > 0.1 and result.joints["pan"].excess_s == pytest.approx(worst)
     cfg = result.apply(default_config())

@@ -113,7 +113,7 @@ class Mounted(Person):
         return False
 
 
-def test_direction_confirmed_and_reversed(head, clock):
+def test_direction_confirmed_and_reversed(head, clock, slack):
     fb, bus, _ = head()
     cfg = default_config()
     person = Mounted(fb, {1: "left", 2: "down"})    # the tilt servo is mounted upside down
@@ -126,14 +126,14 @@ def test_direction_confirmed_and_reversed(head, clock):
     assert out.tilt.units.tick_range(out.tilt.min, out.tilt.max) == \
         cfg.tilt.units.tick_range(cfg.tilt.min, cfg.tilt.max)
     for s in fb.servos:   # moved back, profile and torque restored
-        assert abs(s.physical_position - person.start[s.id]) <= 3
+        assert abs(s.physical_position - person.start[s.id]) <= 3 + slack.rest_ticks
         assert not s.torque and s.get(Reg.PROFILE_VELOCITY) == 0
     goals = [g.goal for g in fb.goal_history if g.servo_id == 1]
     assert max(goals) - 2048 == round(math.radians(10) / (2 * math.pi / 4096))
 
 
-def test_direction_not_confirmed_aborts_after_moving_back(head, clock):
+def test_direction_not_confirmed_aborts_after_moving_back(head, clock, slack):
     fb, bus, _ = head()
     with pytest.raises(Aborted):
         calibrate_direction(bus, default_config(), Person(answer=False), clock)
-    assert abs(fb[1].physical_position - 2048) <= 3 and not fb[1].torque
+    assert abs(fb[1].physical_position - 2048) <= 3 + slack.rest_ticks and not fb[1].torque
