@@ -25,6 +25,7 @@ from neck_cli.driver_session import err, head_config
 from neck_cli.exits import EXIT_FAIL, EXIT_OK
 from neck_cli.hints import reboot_hint
 from neck_cli.signals import finish, note
+from neck_driver.control_table import MS_IN_POSITION
 
 
 def _add_config(p: argparse.ArgumentParser) -> None:
@@ -237,11 +238,14 @@ def _positive(flag: str, text: str | None, scale: float = 1.0) -> float | None:
 
 def stopped_short(st, goals: dict[str, float]) -> list[dict]:
     """The joints of ``st`` that came to rest away from their goals, with why: an alert,
-    or pushing (load at or above PUSHING_LOAD: a hard stop or an obstacle)."""
+    or pushing (load at or above PUSHING_LOAD: a hard stop or an obstacle). A joint its
+    servo reports In-Position has arrived, even a little beyond ARRIVED_RAD (friction
+    holds a horn a few ticks short, inside the firmware's window)."""
     out = []
     for name, goal in goals.items():
         j = st.joint(name)
-        if abs(j.position - goal) <= ARRIVED_RAD and not j.hardware_error:
+        there = abs(j.position - goal) <= ARRIVED_RAD or j.moving_status & MS_IN_POSITION
+        if there and not j.hardware_error:
             continue
         if j.hardware_error:
             why = f"alert: {', '.join(j.alerts)} (torque is off)"

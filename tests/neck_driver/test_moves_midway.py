@@ -221,6 +221,25 @@ def test_at_rest_moves_are_still_synchronised(emulated, slack):
             fake.servo(1).get(Reg.PROFILE_ACCELERATION)
 
 
+def test_a_time_based_reversal_sent_to_a_lagging_horn_stays_in_range(emulated, slack, request):
+    # Found by the random test below on the motor model: tilt runs down at 1.9 rad/s when
+    # it is sent back up 64 ticks from where the host's plan puts it - 7 ticks from where
+    # the lagging horn is. A time-based profile takes its acceleration from the distance
+    # the servo sees, so it brakes about nine times too gently and swings to -2.53 rad,
+    # far past its -1.3 limit. The velocity-based profile keeps its acceleration.
+    if not slack.exact_replan:
+        request.applymarker(pytest.mark.xfail(
+            strict=True, reason="bug: a time-based goal sent mid-move to a lagging horn can "
+                                "swing it past its limits (the driver plans from its own "
+                                "estimate)"))
+    goals = [(0.885, 0.30174913548574334), (0.3394015285736107, -0.4543509780838927),
+             (0.0, -0.08380274707728574)]
+    cfg = _cfg("time")
+    trace, start, accepted, arrival, emulated_arrival, final = _run(
+        emulated, cfg, goals, [0.724689188603413, 1.1051697710876334], poll=False)
+    _check(cfg, trace, start, accepted, arrival, emulated_arrival, final, ARRIVAL_TOL, slack)
+
+
 # -- the driver's model of a re-planned profile, against the emulator's -------------------
 
 @settings(max_examples=300, deadline=None)
@@ -252,6 +271,8 @@ def _poses(cfg):
     return st.tuples(st.floats(cfg.pan.min, cfg.pan.max), st.floats(cfg.tilt.min, cfg.tilt.max))
 
 
+@pytest.mark.ideal_only("on motor it finds the time-based swing above (xfail there); "
+                        "shrinking it takes minutes")
 @settings(max_examples=80, deadline=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(data=st.data(), profile=st.sampled_from(["velocity", "time"]))
