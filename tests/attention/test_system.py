@@ -85,7 +85,7 @@ def test_start_stop_repeatedly_leaves_no_thread_and_the_same_system_restarts():
     assert not [p for p in open_ports() if name in p.port]
 
 
-def test_a_real_time_run_follows_graph_changes_from_another_thread_and_rests():
+def test_a_real_time_run_follows_graph_changes_from_another_thread_and_rests(slack):
     class MyGraph(Graph):                            # any kg graph subclass will do
         pass
 
@@ -114,7 +114,8 @@ def test_a_real_time_run_follows_graph_changes_from_another_thread_and_rests():
         assert summary["scenario"] == "embedded" and summary["clock"] == "real"
         assert summary["attended"] >= 1 and summary["error"] is None
         # stopped at the default config's rest pose
-        assert neck.state().position == pytest.approx(neck.config.rest, abs=0.01)
+        assert neck.state().position == pytest.approx(neck.config.rest,
+                                                      abs=0.01 + slack.rest_rad)
     unregister_bus(name)
 
 

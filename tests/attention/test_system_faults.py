@@ -180,23 +180,31 @@ TILT_STOP = {"stops": (-0.7, 1.0), "overload_time": 0.3}
 
 
 def test_a_target_behind_a_hard_stop_is_blocked_after_the_overload_and_the_run_goes_on(
-        sim_head):
+        sim_head, emulator_dynamics):
+    # On the ideal model pressing on the stop overloads the servo; the motor model presses
+    # with the P loop's 5 PWM units per tick, under the 90 % of stall current its overload
+    # needs (the goals lie 0.24 rad past the stop): the head stalls instead, and the same
+    # points are blocked as stalled, with no alert.
     neck, bus, clock = sim_head(tilt=TILT_STOP)
     rec = Faults()
     sc = scene(duration=25.0, tables=HARD_STOP_SCENE)
     system, s, _ = run_with(neck, bus, duration=25.0, sc=sc, listeners=[rec])
     assert s["error"] is None and s["stopped"] == "duration"      # no AlertStop
     alerts = [a for a in s["alerts"] if a["action"] != "warn"]
-    assert alerts and all(a["joint"] == "tilt" and a["names"] == ["overload"]
-                          and a["action"] == "recover" for a in alerts)
-    assert 1 <= s["faults"]["recoveries"] <= 2                     # not 4 in 1.2 s
-    # The points the overload was met on are reported, as blocked, and nothing else is.
-    blocked = {pid for pid, why, _ in rec.unreachable if why == "blocked: overload"}
+    why = "blocked: overload" if emulator_dynamics == "ideal" else "blocked: stalled"
+    if emulator_dynamics == "ideal":
+        assert alerts and all(a["joint"] == "tilt" and a["names"] == ["overload"]
+                              and a["action"] == "recover" for a in alerts)
+        assert 1 <= s["faults"]["recoveries"] <= 2                 # not 4 in 1.2 s
+        assert s["faults"]["blocked"] == s["faults"]["recoveries"]  # one block per overload
+    else:
+        assert alerts == [] and s["faults"]["stalls"] >= 1 and s["faults"]["blocked"] >= 1
+    # The points the head was stopped on are reported, as blocked, and nothing else is.
+    blocked = {pid for pid, reason, _ in rec.unreachable if reason == why}
     assert blocked == LOW
     assert set(s["unreachable"]) == blocked
-    assert s["faults"]["blocked"] == s["faults"]["recoveries"]   # one block per overload
     # Once blocked, never targeted again within the cool-down (30 s > the run).
-    t_blocked = {pid: t for pid, why, t in rec.unreachable if why == "blocked: overload"}
+    t_blocked = {pid: t for pid, reason, t in rec.unreachable if reason == why}
     for targets, t in rec.targets:
         for pid in targets:
             assert pid not in t_blocked or t < t_blocked[pid], (pid, t)
@@ -222,11 +230,14 @@ def test_a_blocked_target_is_tried_again_after_the_cool_down(sim_head):
     assert any(set(i) & set(ids) and t >= t0 + 5.0 for i, t in blocks[1:])
 
 
-def test_blocking_can_be_turned_off(sim_head):
+def test_blocking_can_be_turned_off(sim_head, emulator_dynamics):
     neck, bus, clock = sim_head(tilt=TILT_STOP)
     sc = scene(duration=25.0, tables=HARD_STOP_SCENE)
     system, s, _ = run_with(neck, bus, duration=25.0, sc=sc, faults=FaultPolicy(blocked_s=0))
-    assert isinstance(system.error, AlertStop)      # the old behaviour: the budget stops it
+    if emulator_dynamics == "ideal":
+        assert isinstance(system.error, AlertStop)  # the old behaviour: the budget stops it
+    else:   # no overload on motor (above): the head stalls, unblocked, and the run goes on
+        assert system.error is None and s["faults"]["stalls"] >= 1
     assert s["unreachable"] == []
 
 

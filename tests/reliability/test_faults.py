@@ -112,6 +112,9 @@ def _alert_faults(result):
     return [(t, info) for t, kind, info in result.genuine.faults if kind == "alert"]
 
 
+@pytest.mark.ideal_only("the overload at a stop is the ideal model's push rule; on motor the "
+                        "P loop presses below the overload current and the head stalls "
+                        "(tests/attention/test_system_faults.py)")
 def test_an_overload_at_a_hard_stop_is_detected_at_once_and_recovered_by_the_policy():
     # The second table (t2, wanted for the first 30 s) lies beyond the pan joint's hard
     # stop: moving there the head pushes against it and overloads in 0.3 s.

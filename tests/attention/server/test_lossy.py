@@ -113,7 +113,7 @@ def target_credits(log, pid):
 
 # -- a dwell with lost replies --------------------------------------------------------------
 
-def test_a_dwell_with_lost_replies_is_credited_on_time():
+def test_a_dwell_with_lost_replies_is_credited_on_time(emulator_dynamics):
     # Round robin between a and b: the head arrives at a at 0.508 s and dwells to 1.508 s.
     sc = scene(objects=TWO_OBJECTS)
     clean, _, _, _ = trial(sc, "round-robin", 4.0)
@@ -123,13 +123,16 @@ def test_a_dwell_with_lost_replies_is_credited_on_time():
     log, _, f, hook = trial(sc, "round-robin", 4.0,
                             lose=lambda t: 0.6 <= t < 1.4 and next(ticks) % 4 == 0)
     assert len(hook.lost) >= 6
-    assert target_credits(log, "object.a.0")[0] == pytest.approx(t_credit, abs=1e-9)  # on time
+    # On time: exactly on ideal; on motor to a server tick, as the horn creeps into the
+    # arrive tolerance between reads and the lost replies' timeouts shift the reads.
+    on_time = 1e-9 if emulator_dynamics == "ideal" else 0.025
+    assert target_credits(log, "object.a.0")[0] == pytest.approx(t_credit, abs=on_time)
     assert f["missed_samples"] == len(hook.lost) and f["cycles_ended"] == 0
     assert f["extended_dwells"] == 0
-    # Nothing re-decided: the same fixations at the same times.
+    # Nothing re-decided: the same fixations at the same times (as the credit, above).
     assert [tg for _, tg in log.fixations[:3]] == [tg for _, tg in clean.fixations[:3]]
     assert [t for t, _ in log.fixations[:3]] == pytest.approx(
-        [t for t, _ in clean.fixations[:3]], abs=1e-9)
+        [t for t, _ in clean.fixations[:3]], abs=on_time)
     assert log.watchdogs == []
 
 

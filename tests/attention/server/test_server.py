@@ -160,7 +160,7 @@ def test_unreachable_points_are_reported_never_attended_nor_commanded():
         assert j.min - 1e-3 <= ticks_to_rad(g.goal, reverse=j.reverse, zero_offset=j.zero_offset) <= j.max + 1e-3
 
 
-def test_server_waits_the_profile_time_checks_arrival_and_dwells():
+def test_server_waits_the_profile_time_checks_arrival_and_dwells(slack):
     sc = scene(objects=[("a", (2.0, 1.0, 1.0)), ("b", (2.0, -1.0, 0.5))], duration=8.0)
     with Simulation(sc, "round-robin") as sim:
         log = Log()
@@ -175,10 +175,13 @@ def test_server_waits_the_profile_time_checks_arrival_and_dwells():
 
         sim.neck.move_to = move_to
         sim.run(8.0)
-    # Each new command comes one dwell (1.0 s) after the predicted arrival, to a tick.
+    # Each new command comes one dwell (1.0 s) after the predicted arrival, to a tick; on
+    # motor after the arrival the server sees: In-Position (the settle slack) and then the
+    # creep into its 0.01 rad arrive_tolerance (measured: up to 0.175 s in all).
+    late = 2.5 * slack.settle_s
     for (t0, arr, *_), (t1, *_) in zip(arrivals, arrivals[1:]):
         assert arr > t0
-        assert 1.0 - 1e-9 <= t1 - arr <= 1.0 + 0.05
+        assert 1.0 - 1e-9 <= t1 - arr <= 1.0 + 0.05 + late
     # The credited target is the one commanded, when the head is there.
     for (_t, d), (_, _arr, pan, tilt) in zip(log.fixations, arrivals):
         assert (d.pan, d.tilt) == (pan, tilt)
@@ -194,12 +197,12 @@ def test_watchdog_when_the_head_is_blocked():
     assert report.attended == 0
 
 
-def test_no_points_holds_still_or_goes_to_rest():
+def test_no_points_holds_still_or_goes_to_rest(slack):
     sc = scene(duration=3.0)
     _, _, goals, _ = run(sc, "paper", rest=None)
     assert goals == []                             # nothing commanded at all
     report, _, goals, _ = run(sc, "paper", rest=(0.4, -0.2))
-    assert goals and report.rotation_rad == pytest.approx(0.6, abs=0.01)
+    assert goals and report.rotation_rad == pytest.approx(0.6, abs=0.01 + 2 * slack.rest_rad)
 
 
 def test_new_point_joins_the_current_round():
