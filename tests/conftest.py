@@ -16,9 +16,11 @@ test. A test that must keep something open on purpose can say so with
 ``@pytest.mark.leaks_allowed``.
 
 Both emulator models: every test under ``MOTOR_SUITES`` runs once per model of
-``--dynamics`` (default ``ideal``; ``ideal,motor`` for both), as the process default of the servos it builds
-(``neck_driver.fake.dynamics.set_default``; ``motor`` carries the ``camera`` load, the
-head these suites stand for), restored after the test. A test exact by nature (predicted
+``--dynamics`` (``ideal``, ``motor`` or ``ideal,motor``), as the process default of the
+servos it builds (``neck_driver.fake.dynamics.set_default``; ``motor`` carries the
+``camera`` load, the head these suites stand for), restored after the test. Without
+``--dynamics`` the modules of ``MOTOR_BY_DEFAULT`` run on both and the rest on ``ideal``:
+the whole suites on motor add minutes (CI runs ``--dynamics ideal,motor``). A test exact by nature (predicted
 arrivals to 1e-13, golden packets) or a module that builds no servo says so with
 ``@pytest.mark.ideal_only(reason)``: it runs on ``ideal`` only, and the run's summary
 counts those per reason.
@@ -54,30 +56,46 @@ except ImportError:  # hypothesis is a test extra; the tests that use it import 
 # The suites run on both models (tests/neck_driver/fake tests the models themselves).
 MOTOR_SUITES = ("neck_driver", "attention", "calibration", "reliability")
 MOTOR_EXCLUDED = ("neck_driver/fake",)
+# What runs on motor without --dynamics (about 20 s of CPU): the checks the issue names -
+# arrivals and rests (neck, limits, wire), timing calibration and the moves calibration
+# makes, stall and overload handling at hard stops, the server's waits and credits (also
+# on a lossy line), whole trials and the observed metric. The soak's motor run is a test
+# of its own (tests/reliability/test_soak.py).
+MOTOR_BY_DEFAULT = ("neck_driver/test_neck.py", "neck_driver/test_neck_limits.py",
+                    "neck_driver/test_review_wire.py", "calibration/test_timing_verify_run.py",
+                    "calibration/test_zero_direction.py", "attention/test_system_faults.py",
+                    "attention/server/test_server.py", "attention/server/test_lossy.py",
+                    "attention/trials/test_simulate.py")
 DYNAMICS_LOAD = {"ideal": "horn", "motor": "camera"}
 _TESTS = os.path.dirname(os.path.abspath(__file__))
 
 
 def pytest_addoption(parser):
-    parser.addoption("--dynamics", default="ideal", metavar="MODELS",
+    parser.addoption("--dynamics", default=None, metavar="MODELS",
                      help="emulator models the driver, attention, calibration and "
-                          "reliability suites run on: ideal (default), motor or ideal,motor")
+                          "reliability suites run on: ideal, motor or ideal,motor "
+                          "(default: both for the modules of MOTOR_BY_DEFAULT, else ideal)")
 
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "leaks_allowed: skip the leaked fd/port check")
     config.addinivalue_line("markers", "ideal_only(reason): exact by nature or builds no "
                                        "servo: runs on the ideal emulator model only")
-    models = [m for m in config.getoption("--dynamics").split(",") if m]
+    given = config.getoption("--dynamics")
+    models = [m for m in (given or "ideal,motor").split(",") if m]
     if not models or set(models) - set(DYNAMICS_LOAD):
-        raise pytest.UsageError(f"--dynamics {config.getoption('--dynamics')!r}: give "
-                                f"ideal, motor or ideal,motor")
+        raise pytest.UsageError(f"--dynamics {given!r}: give ideal, motor or ideal,motor")
     config._neck_dynamics = models
+    config._neck_dynamics_given = given is not None
     config._neck_ideal_only = {}
 
 
+def _rel(path) -> str:
+    return os.path.relpath(str(path), _TESTS).replace(os.sep, "/")
+
+
 def _in_motor_suites(path) -> bool:
-    rel = os.path.relpath(str(path), _TESTS).replace(os.sep, "/")
+    rel = _rel(path)
     return (rel.split("/", 1)[0] in MOTOR_SUITES
             and not any(rel.startswith(x + "/") for x in MOTOR_EXCLUDED))
 
@@ -88,6 +106,9 @@ def pytest_generate_tests(metafunc):
     if not _in_motor_suites(metafunc.definition.path):
         return
     models = metafunc.config._neck_dynamics
+    if not metafunc.config._neck_dynamics_given \
+            and _rel(metafunc.definition.path) not in MOTOR_BY_DEFAULT:
+        models = ["ideal"]
     mark = metafunc.definition.get_closest_marker("ideal_only")
     params = []
     for name in models:
