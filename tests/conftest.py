@@ -184,7 +184,7 @@ def emulator_dynamics(request):
 
 
 def _fds() -> dict[int, str]:
-    out = {}
+    out: dict[int, str] = {}
     try:
         names = os.listdir(_FD_DIR)
     except OSError:
