@@ -1,6 +1,7 @@
 """``neck simulate``: run an attention scenario on the emulated head in simulated time.
 
     neck simulate SCENARIO [--policy NAME[,NAME...]] [--duration S] [--json]
+                  [--dynamics {ideal,motor}] [--load {horn,camera}]
                   [--plot DIR] [--record PATH] [--view [MODE] [--speed X]]
 
 SCENARIO is a scenario file or a bundled scene's name; the ``--policy`` names come from
@@ -10,7 +11,8 @@ and these policies into DIR. ``--record`` and ``--view`` (one policy) record the
 and show it live (:mod:`neck_cli.capture`); ``--speed`` paces it for the view. A bad
 scenario or argument, or a missing optional extra, exits 2 before anything runs. There
 is no seed: a trial is deterministic (simulated clock, no noise, ties broken by arrival
-order), so a seed would change nothing.
+order), so a seed would change nothing. Off the ideal model, the summary names the model
+and its load (``dynamics``, ``load``).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import sys
 from typing import Any
 
 from neck_cli.capture import Capture, add_capture_options, check_capture
-from neck_cli.common import scenario_arg
+from neck_cli.common import add_dynamics_options, dynamics_problem, scenario_arg
 from neck_cli.exits import EXIT_OK, EXIT_USAGE
 
 
@@ -47,6 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="print one JSON object (one a line for several policies)")
     p.add_argument("--plot", metavar="DIR",
                    help="draw the demo's figures of this scene and these policies into DIR")
+    add_dynamics_options(p)
     add_capture_options(p, view=True, speed=True)
     p.set_defaults(func=run_simulate, _parser=p)
 
@@ -91,6 +94,10 @@ def run_simulate(args: argparse.Namespace) -> int:
     if problem:
         print(f"neck simulate: {problem}", file=sys.stderr)
         return EXIT_USAGE
+    problem = dynamics_problem(args)
+    if problem:
+        print(f"neck simulate: {problem}", file=sys.stderr)
+        return EXIT_USAGE
     try:
         scenario = load_scenario(scenario_path(args.scenario))
     except ScenarioError as exc:
@@ -101,6 +108,10 @@ def run_simulate(args: argparse.Namespace) -> int:
     for policy in args.policy:
         result, policy_obj, capture = _trial(args, scenario, policy)
         summary = result.summary()
+        if args.dynamics != "ideal":
+            # Only off the default: the default summary has the keys of ``neck run``'s.
+            summary["dynamics"] = args.dynamics
+            summary["load"] = args.load or "horn"
         if args.json:
             print(json.dumps(summary, sort_keys=False), flush=True)
         else:
@@ -119,7 +130,7 @@ def run_simulate(args: argparse.Namespace) -> int:
         from attention.trials.figures import write_figures
 
         results = results_for(runs, {scenario.name: scene_picture(scenario)}, dwell=1.0,
-                              seed=0)
+                              seed=0, dynamics=args.dynamics, load=args.load)
         for path in write_figures(results, args.plot):
             print(f"neck simulate: wrote {path}", file=sys.stderr)
     return code
@@ -141,7 +152,7 @@ def _trial(args: argparse.Namespace, scenario: Any, policy: str) -> tuple[Any, A
     """One trial of ``policy``, recorded and viewed as the flags ask."""
     from attention.kinematics import HeadModel
     from attention.policies import make_policy
-    from attention.trials.simulate import simulate
+    from attention.trials.simulate import dynamics_options, simulate
 
     policy_obj = make_policy(policy)
     listeners: list[Any] = []
@@ -166,7 +177,8 @@ def _trial(args: argparse.Namespace, scenario: Any, policy: str) -> tuple[Any, A
     try:
         result = simulate(scenario, policy_obj, duration=args.duration,
                           record_timeline=args.plot is not None, reporters=summary_reporters(),
-                          listeners=listeners, hooks=hooks)
+                          listeners=listeners, hooks=hooks,
+                          servo_options=dynamics_options(args.dynamics, args.load))
     except BaseException:       # Ctrl-C, a signal, an error: what was recorded is kept
         if capture is not None:
             capture.finish(0.0, None, wait_view=False)
@@ -213,7 +225,9 @@ def format_summary(s: dict) -> str:
           f"max {max(epochs):.1f} s") if epochs else "none complete"
     lines = [
         f"scenario {s['scenario']}  policy {s['policy']}  "
-        f"{s['duration_s']:.0f} s simulated in {s['wall_s']:.2f} s",
+        f"{s['duration_s']:.0f} s simulated in {s['wall_s']:.2f} s"
+        + (f"  ({s['dynamics']} dynamics{', ' + s['load'] if s.get('load') else ''})"
+           if "dynamics" in s else ""),
         f"  points held (most at once)  {s['points']}",
         f"  attend events               {s['attended']}",
         f"  unattended (seen)  s        max {u['max']:6.2f}  mean {u['mean']:6.2f}  "

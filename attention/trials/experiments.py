@@ -3,8 +3,9 @@
 :func:`run_grid` runs every scene x policy trial (:func:`run_one`: one
 :func:`attention.trials.simulate.simulate` with the scene's lower bound and the series the
 figures need), :func:`table_rows` gives the numbers of the paper's Table 1. Results are
-plain JSON-ready data: ``{"schema", "duration_s", "dwell_s", "seed", "scenes": {scene:
-{"points", "lower_bound_s", "lower_bound", "picture", "policies": {policy: run}}}}``, a run
+plain JSON-ready data: ``{"schema", "duration_s", "dwell_s", "seed", "dynamics", "load",
+"scenes": {scene: {"points", "lower_bound_s", "lower_bound", "picture", "policies":
+{policy: run}}}}``, a run
 holding its ``summary`` (without the per-point maps), ``series``, ``epochs`` and, for
 ``coverage``, its final ``plan``. With ``jobs > 1`` trials run in a process pool (forked
 when the caller holds a single thread, else spawned: a fork copies held locks), and the
@@ -81,22 +82,24 @@ def run_entry(scene: str, policy: str, summary: dict[str, Any], report: Any, t0:
 
 
 def run_one(scene: str, policy: str, duration: float | None = None, seed: int = 0,
-            dwell: float = 1.0, **options: Any) -> dict[str, Any]:
-    """One trial of a bundled scene (or a scenario path) with a policy by name;
-    ``options`` go to :func:`attention.trials.simulate.simulate` (``listeners``,
-    ``hooks``, ``reporters`` added to the lower bound). The run's full summary is in
-    ``full_summary``."""
+            dwell: float = 1.0, dynamics: str = "ideal", load: str | None = None,
+            **options: Any) -> dict[str, Any]:
+    """One trial of a bundled scene (or a scenario path) with a policy by name, both
+    joints on the emulator model ``dynamics`` carrying ``load``; ``options`` go to
+    :func:`attention.trials.simulate.simulate` (``listeners``, ``hooks``, ``reporters``
+    added to the lower bound). The run's full summary is in ``full_summary``."""
     from ..policies import make_policy
     from .bounds import lower_bound_reporter
     from .scenario_file import bundled_scenarios, load_scenario
-    from .simulate import simulate
+    from .simulate import dynamics_options, simulate
 
     bundled = bundled_scenarios()
     scenario = load_scenario(bundled.get(scene, scene))
     pol = make_policy(policy)
     reporters = [lower_bound_reporter, *options.pop("reporters", ())]
     result = simulate(scenario, pol, duration=duration, seed=seed, dwell=dwell,
-                      record_timeline=True, reporters=reporters, **options)
+                      record_timeline=True, reporters=reporters,
+                      servo_options=dynamics_options(dynamics, load), **options)
     assert result.t0 is not None
     summary = result.summary()
     run = run_entry(scene, policy, summary, result.report, result.t0, plan_data(pol),
@@ -158,12 +161,17 @@ def _job(args: tuple) -> dict[str, Any]:
 
 def run_grid(scenes: Sequence[str] = SCENES, policies: Sequence[str] = POLICIES, *,
              duration: float | None = None, seed: int = 0, dwell: float = 1.0, jobs: int = 1,
-             progress: Progress | None = None) -> dict[str, Any]:
+             progress: Progress | None = None, dynamics: str = "ideal",
+             load: str | None = None) -> dict[str, Any]:
     """Every scene x policy trial; see the module docstring for the result's shape.
 
     ``progress(done, total, run)`` is called as each trial finishes (in completion order;
     the results are put back in grid order)."""
-    tasks = [(scene, policy, duration, seed, dwell) for scene in scenes for policy in policies]
+    from .simulate import dynamics_options
+
+    dynamics_options(dynamics, load)   # a bad name fails here, not in a worker
+    tasks = [(scene, policy, duration, seed, dwell, dynamics, load)
+             for scene in scenes for policy in policies]
     total = len(tasks)
     runs: dict[tuple[str, str], dict[str, Any]] = {}
     wall0 = time.perf_counter()
@@ -191,17 +199,19 @@ def run_grid(scenes: Sequence[str] = SCENES, policies: Sequence[str] = POLICIES,
     for run in ordered.values():
         run.pop("full_summary", None)
     out = results_for(ordered, {scene: scene_picture(scene) for scene in scenes}, dwell=dwell,
-                      seed=seed)
+                      seed=seed, dynamics=dynamics, load=load)
     out["wall_s"] = time.perf_counter() - wall0
     return out
 
 
 def results_for(runs: dict[tuple[str, str], dict[str, Any]], pictures: dict[str, Any], *,
-                dwell: float, seed: int) -> dict[str, Any]:
+                dwell: float, seed: int, dynamics: str = "ideal", load: str | None = None
+                ) -> dict[str, Any]:
     """The results (the module docstring's shape) of ``runs`` keyed (scene, policy), in
-    the order of ``pictures`` (scene -> :func:`scene_picture`) and of the runs."""
+    the order of ``pictures`` (scene -> :func:`scene_picture`) and of the runs, on the
+    emulator model ``dynamics`` carrying ``load``."""
     out: dict[str, Any] = {"schema": 1, "duration_s": None, "dwell_s": dwell, "seed": seed,
-                           "scenes": {}}
+                           "dynamics": dynamics, "load": load, "scenes": {}}
     for scene, picture in pictures.items():
         entry: dict[str, Any] = {"policies": {}}
         for (sc, policy), run in runs.items():
