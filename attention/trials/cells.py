@@ -40,6 +40,16 @@ __all__ = ["PoseCells"]
 
 #: Most cell-point pairs evaluated (a coarser grid beyond).
 CELL_PAIRS = 6_000_000
+#: Most rounds of splitting the cells whose row may be wider than the truth.
+REFINE = 6
+
+
+def _distinct(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct rows of a bool matrix and, per row, the index of its distinct row."""
+    packed = np.ascontiguousarray(np.packbits(rows, axis=1))
+    keys = packed.view(np.dtype((np.void, packed.shape[1]))).ravel()
+    _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+    return rows[first], inverse.ravel()
 
 
 class PoseCells:
@@ -47,7 +57,7 @@ class PoseCells:
     limits) and which of the points ``xyz`` each may hold; see the module docstring."""
 
     def __init__(self, head: HeadModel, xyz: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                 delta: float = 0.004):
+                 delta: float = 0.004, refine: int = REFINE):
         xyz = np.asarray(xyz, dtype=float).reshape(-1, 3)
         n = len(xyz)
         (plo, phi), (tlo, thi) = head.pan_limits, head.tilt_limits
@@ -61,16 +71,48 @@ class PoseCells:
         size = span / counts
         centres = [a[k] + size[k] * (np.arange(counts[k]) + 0.5) for k in range(2)]
         g = np.meshgrid(*centres, indexing="ij")
-        self.centres = np.column_stack([g[0].ravel(), g[1].ravel()])
-        self.half = 0.5 * size
-        self.margin = self._margin(head, xyz, 0.5 * float(size.sum()))
-        may = np.zeros((len(self.centres), n), dtype=bool)
+        self._head, self._xyz = head, xyz
+        centre = np.column_stack([g[0].ravel(), g[1].ravel()])
+        half = np.tile(0.5 * size, (len(centre), 1))
+        may, held = self._test(centre, half)
+        # Split the cells whose row may be wider than the truth (no pose found holds it
+        # all) into four, with the smaller margin of their smaller size.
+        for _ in range(refine):
+            sets = _distinct(held[held.any(axis=1)])[0]
+            rows, inverse = _distinct(may)
+            outside = rows.astype(np.int32) @ (~sets).T.astype(np.int32)
+            loose = ~(outside == 0).any(axis=1)
+            split = loose[inverse.ravel()] & may.any(axis=1)
+            if not split.any() or 4 * split.sum() * n > CELL_PAIRS:
+                break
+            q = 0.5 * half[split]
+            kids = np.concatenate([centre[split] + q * s for s in
+                                   np.array([(-1, -1), (-1, 1), (1, -1), (1, 1)])])
+            kmay, kheld = self._test(kids, np.tile(q, (4, 1)))
+            centre = np.concatenate([centre[~split], kids])
+            half = np.concatenate([half[~split], np.tile(q, (4, 1))])
+            may = np.concatenate([may[~split], kmay])
+            held = np.concatenate([held[~split], kheld])
+        self.centres, self.half, self.may = centre, half, may
+        self.margin = self._margin(head, xyz, float(half.sum(axis=1).max()))
+
+    def _test(self, centre: np.ndarray, half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(may, held) rows of cells: the points the centre holds with the fovea widened
+        by the cell's margin, and with the true fovea (a pose's true set)."""
+        n = len(self._xyz)
+        may = np.zeros((len(centre), n), dtype=bool)
+        held = np.zeros((len(centre), n), dtype=bool)
         block = max(1, 500_000 // max(n, 1))     # the fovea test's arrays stay small
-        for s in range(0, len(self.centres), block):
-            c = self.centres[s:s + block]
-            may[s:s + block] = head.fovea_mask(c[:, 0, None], c[:, 1, None], xyz[None],
-                                               -np.minimum(self.margin, 1.0))
-        self.may = may
+        for reach in np.unique(half.sum(axis=1)):
+            idx = np.flatnonzero(half.sum(axis=1) == reach)
+            margin = np.minimum(self._margin(self._head, self._xyz, float(reach)), 1.0)
+            for s in range(0, len(idx), block):
+                c = centre[idx[s:s + block]]
+                may[idx[s:s + block]] = self._head.fovea_mask(
+                    c[:, 0, None], c[:, 1, None], self._xyz[None], -margin)
+                held[idx[s:s + block]] = self._head.fovea_mask(
+                    c[:, 0, None], c[:, 1, None], self._xyz[None])
+        return may, held
 
     @staticmethod
     def _margin(head: HeadModel, xyz: np.ndarray, reach: float) -> np.ndarray:
@@ -101,5 +143,5 @@ class PoseCells:
         hit = self.may[:, list(rows)].all(axis=1)
         if not hit.any():
             return np.full(2, np.inf), np.full(2, -np.inf)
-        c = self.centres[hit]
-        return c.min(axis=0) - self.half, c.max(axis=0) + self.half
+        c, h = self.centres[hit], self.half[hit]
+        return (c - h).min(axis=0), (c + h).max(axis=0)
