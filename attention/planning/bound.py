@@ -97,6 +97,7 @@ from typing import Any
 
 import numpy as np
 
+from .coverwalk import cover_walk
 from .candidates import CLIQUE_LIMIT, components, maximal_rows, unique_rows
 from .fixations import _masks, clique_candidates
 from .fovea import as_limits, boxes_overlap, pose_boxes
@@ -242,6 +243,33 @@ def _shared(S: np.ndarray, Y: list[int], options: list[np.ndarray], lo: np.ndarr
     return min(case_one, case_two)
 
 
+def _cover_walk_bound(cells: Any, keep: np.ndarray, lo: np.ndarray, hi: np.ndarray, metric,
+                      dwell: float, walk: float, node_budget: int
+                      ) -> tuple[float, list[int]] | None:
+    """Part (d): min(walk through a minimum cover + (k - 1) dwells, C(Q) + k dwells), k the
+    minimum cover of the cells' rows; with the points of the cover walk's first member."""
+    may = np.asarray(cells.may, dtype=bool)[:, keep]
+    clo = np.asarray(cells.centres) - np.asarray(cells.half)
+    chi = np.asarray(cells.centres) + np.asarray(cells.half)
+    rows = may[may.any(axis=1)]
+    if not rows.any(axis=0).all():
+        return None
+    sets = rows[unique_rows(rows)]
+    res = solve_set_cover(_masks(sets[maximal_rows(sets)]), len(keep), node_budget=node_budget)
+    if not res.optimal:
+        return None
+    k = len(res.chosen)
+    vlo, vhi = lo.copy(), hi.copy()      # R_v lies in its box and in its cells' box
+    for v in range(len(keep)):
+        hit = may[:, v]
+        vlo[v] = np.maximum(vlo[v], clo[hit].min(axis=0))
+        vhi[v] = np.minimum(vhi[v], chi[hit].max(axis=0))
+    cw = cover_walk(may, clo, chi, vlo, vhi, k, metric)
+    if cw is None:
+        return None
+    return min(cw[0] + (k - 1) * dwell, walk + k * dwell), []
+
+
 def walk_bound(w: np.ndarray, members: Sequence[int] | np.ndarray) -> float:
     """C(Q) of the theorem: the shortest closed walk under ``w`` from some point's region
     through every region of ``Q`` (``members``) and back (the least over the start)."""
@@ -286,7 +314,7 @@ def _subset(targets: np.ndarray, size: int) -> np.ndarray:
 def lower_bound(targets, extents, metric, dwell: float, *, limits=None, velocities=None,
                 idx: Sequence[int] | None = None, exact_limit: int = 12, tries: int = 8,
                 seed: int = 0, node_budget: int = 4000, held_sets: Any = None,
-                group_box: Any = None) -> LowerBound | None:
+                group_box: Any = None, cells: Any = None) -> LowerBound | None:
     """Lower bound (seconds) on the largest gap of any schedule; None when points move.
 
     targets (n, 2) target poses; extents (n, 2) conservative half-extents of the regions;
@@ -360,9 +388,13 @@ def lower_bound(targets, extents, metric, dwell: float, *, limits=None, velociti
         c = walk_bound(w, Q)
         if c > walk:
             walk, witness = c, Q
-    value = walk + (K - 1) * dwell
+    value, argument = walk + (K - 1) * dwell, "cover"
+    if cells is not None:
+        d = _cover_walk_bound(cells, keep, lo, hi, metric, dwell, walk, node_budget)
+        if d is not None and d[0] > value + 1e-12:
+            value, argument, witness = d[0], "cover-walk", d[1]
     if value > best.seconds + 1e-12:
-        best = LowerBound(float(value), tuple(int(keep[i]) for i in witness), "cover",
+        best = LowerBound(float(value), tuple(int(keep[i]) for i in witness), argument,
                           best.cycle_s, float(walk), int(K), best.exact, n)
     else:
         best = LowerBound(best.seconds, best.witness, best.argument, best.cycle_s, float(walk),

@@ -148,13 +148,15 @@ def phase_bound(config: Any, xyz: np.ndarray, dwell: float) -> dict[str, Any]:
         # true limits: the largest regions any schedule can use.
         targets = np.column_stack([seen.centre_pan[rows], seen.centre_tilt[rows]])
         extents = probe_extents(head.covers(xyz[rows]), targets)
-        held_sets = group_box = None
+        held_sets = group_box = cells = None
         if len(rows) <= CELL_POINTS:
             cells = PoseCells(head, xyz[rows], targets - extents, targets + extents)
             if np.isfinite(cells.margin).all():
                 held_sets, group_box = cells.held_sets, cells.group_box
+            else:
+                cells = None
         lb = lower_bound(targets, extents, ProfileMetric.from_model(model), dwell,
-                         limits=head_limits(head), held_sets=held_sets, group_box=group_box)
+                         limits=head_limits(head), held_sets=held_sets, group_box=group_box, cells=cells)
         if lb is not None:
             out.update(bound_s=float(lb.seconds), argument=lb.argument,
                        witness=[int(rows[i]) for i in lb.witness], cover_lb=int(lb.cover_lb),
