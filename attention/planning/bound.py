@@ -90,23 +90,23 @@ as "settled", can come out lower. It is only as sound as the extents: BoxFovea's
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from .coverwalk import cover_walk
 from .candidates import CLIQUE_LIMIT, components, maximal_rows, unique_rows
+from .coverwalk import cover_walk_bound
 from .fixations import _masks, clique_candidates
 from .fovea import as_limits, boxes_overlap, pose_boxes
 from .graphs import greedy_independent, max_independent_set, one_tree_bound
 from .setcover import solve_set_cover
-from .tour import all_pairs_paths, held_karp
+from .sharedcycle import shared_cycle_bound, walk_bound
+from .tour import held_karp
 
 __all__ = ["LowerBound", "NOTE", "POINT_LIMIT", "WALK_LIMIT", "lower_bound", "region_times",
-           "walk_bound"]
+           "shared_cycle_bound", "walk_bound"]
 
 #: Most members of a walk set Q (exact all-pairs paths: 2^k k^3).
 WALK_LIMIT = 10
@@ -159,128 +159,6 @@ def _cover_lower_bound(lo, hi, compat, node_budget: int) -> int:
         res = solve_set_cover(_masks(member), len(comp), node_budget=node_budget)
         total += res.lower
     return total
-
-
-def _gap_times(alo, ahi, blo, bhi, metric) -> np.ndarray:
-    """(a, b) lower bounds on the move time between any pose of box a and any of box b."""
-    gap = np.maximum(0.0, np.maximum(blo[None, :, :] - ahi[:, None, :],
-                                     alo[:, None, :] - bhi[None, :, :]))
-    t = np.asarray(metric.profile_time(gap[..., 0], gap[..., 1]), dtype=float)
-    excess = float(getattr(metric, "excess", 0.0))
-    return np.where(gap.max(axis=2) > 0, t + excess, 0.0)
-
-
-#: Most assignments of the points compatible with several members of S that part (c) tries.
-ASSIGNMENTS = 256
-
-
-def shared_cycle_bound(witness: Sequence[int], lo: np.ndarray, hi: np.ndarray,
-                       compat: np.ndarray, w: np.ndarray, metric, dwell: float,
-                       group_box: Any = None) -> float:
-    """Part (c) of the theorem for the independent set S (see the module docstring)."""
-    S = np.asarray(witness, dtype=int)
-    k = len(S)
-    if k > 12:
-        return 0.0
-    cs = compat[:, S].copy()
-    cs[S] = False
-    options = [np.flatnonzero(row) for row in cs]
-    # Y: the points compatible with one member of S, then those with several, as long as
-    # their assignments stay few enough to try them all (the rest are left out).
-    singles = [y for y in range(len(lo)) if len(options[y]) == 1]
-    Y = list(singles)
-    count = 1
-    for y in sorted((y for y in range(len(lo)) if len(options[y]) > 1),
-                    key=lambda y: len(options[y])):
-        if count * len(options[y]) > ASSIGNMENTS:
-            break
-        count *= len(options[y])
-        Y.append(y)
-    # More points constrain case (i) more but give case (ii) more starts: try both sets.
-    return max(_shared(S, Y, options, lo, hi, w, metric, dwell, group_box) for Y in
-               ([singles, Y] if len(Y) > len(singles) else [Y]))
-
-
-def _shared(S: np.ndarray, Y: list[int], options: list[np.ndarray], lo: np.ndarray,
-            hi: np.ndarray, w: np.ndarray, metric, dwell: float, group_box: Any) -> float:
-    k = len(S)
-    # Case (ii): some y's last crediting dwell is not one of S's: |S| dwells in the gap.
-    cyc = held_karp(w[np.ix_(S, S)])[0]
-    starts = [cyc]
-    for v in Y[:64]:
-        idx = np.r_[[v], S]
-        starts.append(walk_bound(w[np.ix_(idx, idx)], np.arange(1, k + 1)))
-    if len(Y) > 64:          # starts not examined: the weakest walk (none)
-        starts.append(0.0)
-    case_two = k * dwell + min(starts)
-    # Case (i): every y shares the last dwell of one member of S (one assignment of each
-    # y to a compatible member): the cycle runs through the boxes shrunk by the groups
-    # and closes into the box of the point whose gap it is.
-    case_one = np.inf
-    choice = [options[y] for y in Y]
-    for assign in itertools.product(*choice):
-        slo, shi = lo[S].copy(), hi[S].copy()
-        groups: list[list[int]] = [[int(S[j])] for j in range(k)]
-        for y, j in zip(Y, assign):
-            slo[j] = np.maximum(slo[j], lo[y])
-            shi[j] = np.minimum(shi[j], hi[y])
-            groups[j].append(int(y))
-        if group_box is not None:
-            for j, members in enumerate(groups):
-                if len(members) > 1:
-                    glo, ghi = group_box(members)
-                    slo[j], shi[j] = np.maximum(slo[j], glo), np.minimum(shi[j], ghi)
-        if np.any(slo > shi + 1e-12):
-            continue                      # no dwell credits that group: not this case
-        W = _gap_times(slo, shi, slo, shi, metric)
-        P = all_pairs_paths(W) if k > 1 else np.zeros((1, 1))
-        close = np.full((k, k), np.inf)                   # [last b, first a]
-        for a, members in enumerate(groups):
-            close[:, a] = _gap_times(slo, shi, lo[members], hi[members], metric).min(axis=1)
-        case_one = min(case_one, float((P + close.T).min()) + (k - 1) * dwell)
-        if case_one <= case_two:
-            break
-    return min(case_one, case_two)
-
-
-def _cover_walk_bound(cells: Any, keep: np.ndarray, lo: np.ndarray, hi: np.ndarray, metric,
-                      dwell: float, walk: float, node_budget: int
-                      ) -> tuple[float, list[int]] | None:
-    """Part (d): min(walk through a minimum cover + (k - 1) dwells, C(Q) + k dwells), k the
-    minimum cover of the cells' rows; with the points of the cover walk's first member."""
-    may = np.asarray(cells.may, dtype=bool)[:, keep]
-    clo = np.asarray(cells.centres) - np.asarray(cells.half)
-    chi = np.asarray(cells.centres) + np.asarray(cells.half)
-    rows = may[may.any(axis=1)]
-    if not rows.any(axis=0).all():
-        return None
-    sets = rows[unique_rows(rows)]
-    res = solve_set_cover(_masks(sets[maximal_rows(sets)]), len(keep), node_budget=node_budget)
-    if not res.optimal:
-        return None
-    k = len(res.chosen)
-    vlo, vhi = lo.copy(), hi.copy()      # R_v lies in its box and in its cells' box
-    for v in range(len(keep)):
-        hit = may[:, v]
-        vlo[v] = np.maximum(vlo[v], clo[hit].min(axis=0))
-        vhi[v] = np.minimum(vhi[v], chi[hit].max(axis=0))
-    cw = cover_walk(may, clo, chi, vlo, vhi, k, metric)
-    if cw is None:
-        return None
-    return min(cw[0] + (k - 1) * dwell, walk + k * dwell), []
-
-
-def walk_bound(w: np.ndarray, members: Sequence[int] | np.ndarray) -> float:
-    """C(Q) of the theorem: the shortest closed walk under ``w`` from some point's region
-    through every region of ``Q`` (``members``) and back (the least over the start)."""
-    Q = np.asarray(members, dtype=int)
-    if len(Q) == 0:
-        return 0.0
-    P = all_pairs_paths(w[np.ix_(Q, Q)])
-    if len(Q) == 1:
-        P = np.zeros((1, 1))
-    out = w[:, Q][:, :, None] + P[None] + w[Q, :].T[:, None, :]     # (v, a, b)
-    return float(out.min())
 
 
 def _spread(w: np.ndarray, start: Sequence[int], size: int) -> list[int]:
@@ -390,7 +268,7 @@ def lower_bound(targets, extents, metric, dwell: float, *, limits=None, velociti
             walk, witness = c, Q
     value, argument = walk + (K - 1) * dwell, "cover"
     if cells is not None:
-        d = _cover_walk_bound(cells, keep, lo, hi, metric, dwell, walk, node_budget)
+        d = cover_walk_bound(cells, keep, lo, hi, metric, dwell, walk, node_budget)
         if d is not None and d[0] > value + 1e-12:
             value, argument, witness = d[0], "cover-walk", d[1]
     if value > best.seconds + 1e-12:

@@ -8,13 +8,15 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from .candidates import maximal_rows, unique_rows
-from .tour import all_pairs_paths
+from .fixations import _masks
+from .setcover import solve_set_cover
 
-__all__ = ["COVER_LIMIT", "cover_walk", "gap_times", "min_covers"]
+__all__ = ["COVER_LIMIT", "cover_walk", "cover_walk_bound", "gap_times", "min_covers"]
 
 #: Most minimum covers examined (more: part (d) gives nothing).
 COVER_LIMIT = 2000
@@ -150,3 +152,30 @@ def _order_bound(G: np.ndarray, end: np.ndarray, a: int) -> float:
     # Closing into v's box from any position (the end of the walk is in R_v).
     total = (chain[:, :, None] + end[order]).max(axis=1)            # (P, V)
     return float(total.min())
+
+
+def cover_walk_bound(cells: Any, keep: np.ndarray, lo: np.ndarray, hi: np.ndarray, metric,
+                      dwell: float, walk: float, node_budget: int
+                      ) -> tuple[float, list[int]] | None:
+    """Part (d): min(walk through a minimum cover + (k - 1) dwells, C(Q) + k dwells), k the
+    minimum cover of the cells' rows; with the points of the cover walk's first member."""
+    may = np.asarray(cells.may, dtype=bool)[:, keep]
+    clo = np.asarray(cells.centres) - np.asarray(cells.half)
+    chi = np.asarray(cells.centres) + np.asarray(cells.half)
+    rows = may[may.any(axis=1)]
+    if not rows.any(axis=0).all():
+        return None
+    sets = rows[unique_rows(rows)]
+    res = solve_set_cover(_masks(sets[maximal_rows(sets)]), len(keep), node_budget=node_budget)
+    if not res.optimal:
+        return None
+    k = len(res.chosen)
+    vlo, vhi = lo.copy(), hi.copy()      # R_v lies in its box and in its cells' box
+    for v in range(len(keep)):
+        hit = may[:, v]
+        vlo[v] = np.maximum(vlo[v], clo[hit].min(axis=0))
+        vhi[v] = np.minimum(vhi[v], chi[hit].max(axis=0))
+    cw = cover_walk(may, clo, chi, vlo, vhi, k, metric)
+    if cw is None:
+        return None
+    return min(cw[0] + (k - 1) * dwell, walk + k * dwell), []
