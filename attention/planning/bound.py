@@ -64,6 +64,45 @@ are joined by moves taking >= d(p, q) >= w(a, b). So the moving time in the gap 
 least that walk's w-length, >= C(Q) (v is some point), and the K - 1 dwells come on
 top.  QED
 
+Two refinements use the same fixed schedule, T, e_u and gaps.
+
+(c) Shared dwells. Let S be pairwise incompatible (k = |S|) and Y points each compatible
+with at least one member of S. (ii) If some y in Y has its last crediting dwell (ending at
+e_y) other than the last dwells of S's members: when e_y < min over S of e_u, y's gap
+holds the k dwells of S and a walk from R_y through every R_u (u in S) back to R_y (as in
+(b), with X = S + {y}); otherwise v's gap (v = argmin over S) holds the k - 1 dwells of
+(a) and y's own: k dwells and a cycle of S, >= H(S). (i) Otherwise every y shares the
+last dwell of a member j(y) of S compatible with it; for one such assignment the dwell
+ending at e_u (u in S) holds u and every y with j(y) = u, so its pose lies in B_u shrunk
+to those boxes (and to `group_box` of the group); the first of the groups' dwells to end
+belongs to the point v of X = S + Y with the least e, whose gap holds the other k - 1
+dwells and a path through the k shrunk boxes that closes into v's box. The bound is the
+least over the cases and, for (i), over the assignments (`shared_cycle_bound`).
+
+(d) The walk of a minimum cover. It needs a *cell model*: boxes (cells) covering the
+poses that hold a point, each with a row M_c containing every point some pose of the cell
+holds (`attention.trials.cells.PoseCells`). Let k be the minimum cover of the rows (exact),
+and in (b) let p_0 be v's pose at e_v, p_1..p_m the poses of the m dwells ending in
+(e_v, T] in time order, p_{m+1} the pose of v's next crediting dwell (in R_v). The rows of
+cells containing p_0..p_m (an empty row for a pose in no cell: it holds nothing) cover
+every point, so m + 1 >= k, and the gap is at least
+d(p_0, p_1) + ... + d(p_m, p_{m+1}) + m dwell. If m >= k it is >= C(Q) + k dwell (as in
+(b)). If m = k - 1, the rows M_i of the cells of p_0..p_{k-1} are a minimum cover;
+replacing each by a maximal row S_i containing it gives k distinct maximal rows (else
+fewer than k would cover), a minimum cover of the maximal rows. A point that no S_j
+(j != i) holds is held by no M_j either, so M_i contains S_i's private part P_i; hence p_i
+lies in the bounding box of the cells whose row contains P_i (for i = 0 also v, which
+p_0 holds; v is in S_0). By the triangle inequality the walk is at least the sum over any
+subsequence of p_0, ..., p_{m+1} that keeps p_0 and p_{m+1}, each step >= the move-time
+lower bound between the boxes (the excess when they are disjoint). So the gap is at least
+
+    min( C(Q) + k dwell,  (k - 1) dwell + min over the minimum covers of the maximal rows,
+         over the first member a, v in S_a and the orders of the others, of the longest
+         such chain from a's box through the members to R_v's box ).
+
+All minimum covers must be enumerated; when there are too many (`coverwalk.COVER_LIMIT`),
+the search runs out of nodes or k > `coverwalk.ORDER_LIMIT`, (d) is not used.  QED
+
 Which numbers are used. H: exact Held-Karp DP (`tour.held_karp`) for |S| <= 12, else the
 Held-Karp 1-tree bound with subgradient steps (any multipliers give a valid bound on the
 cycle). C(Q): exact, from the shortest Hamiltonian paths between every pair of members of
@@ -75,7 +114,8 @@ so candidates at the maximal cliques suffice, see `fixations.py`; boxes contain 
 regions, so this is <= the true minimum), or, where the branch and bound runs out of
 nodes, its packing lower bound, or for a component of over `candidates.CLIQUE_LIMIT`
 points the size of a set of pairwise incompatible ones; and never less than |S| for any S
-tried (one pose per member of S is needed). S: the best of a few maximal independent sets
+tried (one pose per member of S is needed); with `held_sets`, also their minimum cover.
+Part (d) runs when `cells` is given (the scene bound gives the cells of the true fovea). S: the best of a few maximal independent sets
 of the compatibility graph (exact maximum for small graphs, greedy by degree, greedy in
 random orders). Points whose box is empty inside the limits are left out: no schedule
 credits them, and a bound for a subset of the points is a bound for all of them (the
@@ -123,7 +163,8 @@ NOTE = ("lower bound on the largest gap of dwell-credited attention (any schedul
 @dataclass(frozen=True)
 class LowerBound:
     """seconds: the bound. witness: the point indices S (part (a)) or Q (part (b)) of the
-    value. argument: "cycle" (part (a)) or "cover" (part (b)) gave it. cycle_s: H(S) of
+    value (part (d): one private point of each member of the cover). argument: "cycle",
+    "cover", "shared" or "cover-walk": part (a), (b), (c) or (d) gave it. cycle_s: H(S) of
     the best S; path_s: C(Q) of the best Q (the walk). cover_lb: K. exact: H was computed
     exactly. points: how many points the bound was computed over (fewer than given: a big
     scene's spread subset, see POINT_LIMIT)."""

@@ -73,12 +73,12 @@ def min_covers(sets: np.ndarray, size: int, *, limit: int = COVER_LIMIT,
 
 def cover_walk(may: np.ndarray, clo: np.ndarray, chi: np.ndarray, vlo: np.ndarray,
                vhi: np.ndarray, size: int, metric, *, limit: int = COVER_LIMIT
-               ) -> tuple[float, tuple[int, ...]] | None:
+               ) -> tuple[float, np.ndarray] | None:
     """The least, over the minimum covers (of ``size`` rows) of the cell rows ``may``
     (cells x points, boxes [clo, chi]), of the shortest walk that starts in a cell able to
     play one member, passes through one able to play each other member and ends in the
-    region box [vlo, vhi] of a point that member may hold; with the cover (rows of the
-    distinct maximal sets) that gives it. None when the covers cannot all be examined."""
+    region box [vlo, vhi] of a point that member may hold; with the cover that gives it
+    (its rows, distinct maximal rows of ``may``). None when the covers cannot all be examined."""
     rows = may[may.any(axis=1)]
     sets = rows[unique_rows(rows)]
     sets = sets[maximal_rows(sets)]
@@ -97,11 +97,11 @@ def cover_walk(may: np.ndarray, clo: np.ndarray, chi: np.ndarray, vlo: np.ndarra
 
     if size > ORDER_LIMIT:
         return None
-    best: tuple[float, tuple[int, ...]] | None = None
+    best: tuple[float, np.ndarray] | None = None
     for cover in covers:
         value = _walk(sets, list(cover), class_box, vlo, vhi, metric)
         if best is None or value < best[0]:
-            best = (value, cover)
+            best = (value, sets[list(cover)])
     return best
 
 
@@ -158,7 +158,7 @@ def cover_walk_bound(cells: Any, keep: np.ndarray, lo: np.ndarray, hi: np.ndarra
                       dwell: float, walk: float, node_budget: int
                       ) -> tuple[float, list[int]] | None:
     """Part (d): min(walk through a minimum cover + (k - 1) dwells, C(Q) + k dwells), k the
-    minimum cover of the cells' rows; with the points of the cover walk's first member."""
+    minimum cover of the cells' rows; with a private point of each member of the cover."""
     may = np.asarray(cells.may, dtype=bool)[:, keep]
     clo = np.asarray(cells.centres) - np.asarray(cells.half)
     chi = np.asarray(cells.centres) + np.asarray(cells.half)
@@ -178,4 +178,7 @@ def cover_walk_bound(cells: Any, keep: np.ndarray, lo: np.ndarray, hi: np.ndarra
     cw = cover_walk(may, clo, chi, vlo, vhi, k, metric)
     if cw is None:
         return None
-    return min(cw[0] + (k - 1) * dwell, walk + k * dwell), []
+    S = cw[1]
+    private = S & (S.sum(axis=0) == 1)
+    witness = [int(np.argmax(row)) for row in private]
+    return min(cw[0] + (k - 1) * dwell, walk + k * dwell), witness
