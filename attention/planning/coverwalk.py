@@ -142,6 +142,8 @@ def _order_bound(G: np.ndarray, end: np.ndarray, a: int) -> float:
     the longest chain start -> some members in order -> v's box (gap times ``G`` between
     members, ``end`` from member to v): the triangle inequality lets a walk skip members."""
     k = len(G)
+    if k == 1:
+        return float(end[a].min())
     rest = [i for i in range(k) if i != a]
     orders = np.array(list(itertools.permutations(rest)), dtype=int).reshape(-1, k - 1)
     order = np.column_stack([np.full(len(orders), a), orders])        # (P, k)
