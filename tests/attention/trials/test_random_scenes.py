@@ -10,7 +10,8 @@ import pytest
 
 from attention.kinematics import HeadModel
 from attention.sight import sight
-from attention.trials.bounds import scene_phases
+from attention.trials.bounds import scene_lower_bound, scene_phases
+from attention.trials.oracle import oracle
 from attention.trials.random_scenes import random_scene
 from attention.trials.random_trials import DWELLING, random_trial
 
@@ -93,15 +94,24 @@ def test_coverage_is_within_1_05_of_the_oracle(static_trials, seed):
 
 @pytest.mark.parametrize("seed", STATIC)
 def test_the_bound_is_within_reach_of_the_oracle(static_trials, seed):
-    # What holds on every random scene measured (tools/bench_attention.py, seeds 0-5):
-    # the bound is at least 0.72 x the oracle's optimum.
+    # What holds on every random scene measured (tools/bench_attention.py, seeds 0-5): the
+    # bound is at least 0.84 x the oracle's optimum (seed 1: 0.844, the only one below 0.85).
     trial = static_trials[seed]
-    assert trial["lower_bound_s"] >= 0.7 * trial["oracle_s"]
+    assert trial["lower_bound_s"] >= 0.8 * trial["oracle_s"]
 
 
-@pytest.mark.xfail(strict=True, reason="issue 13.3's aim is not met on every random scene: "
-                   "seed 0 (30 points, two past the pan limit) has bound / oracle 0.725 "
-                   "(6 seeds: 0.725-0.932)")
-def test_the_bound_is_at_least_0_85_of_the_oracle_on_seed_0():
-    trial = random_trial(0, duration=DURATION, oracle_simulate=2)
+@pytest.mark.parametrize("seed", (3, 4))
+def test_the_bound_is_at_least_0_85_of_the_oracle(static_trials, seed):
+    trial = static_trials[seed]
     assert trial["lower_bound_s"] >= 0.85 * trial["oracle_s"]
+
+
+@pytest.mark.parametrize("seed", (0, 2))
+def test_the_bound_is_at_least_0_85_of_the_oracle_where_the_cover_walk_gives_it(seed):
+    # Seeds 0 and 2 (30 points, two and five past the pan limit) were at 0.725 and 0.749
+    # before part (d) of the bound (the walk through a minimum cover's cells).
+    scene = random_scene(seed, tables=(1, 3), duration=DURATION)
+    bound = scene_lower_bound(scene, dwell=1.0)
+    assert bound["lower_bound"]["phases"][0]["argument"] == "cover-walk"
+    best = oracle(scene, duration=DURATION, simulate=2).best_s
+    assert bound["lower_bound_s"] >= 0.85 * best
