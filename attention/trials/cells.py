@@ -15,6 +15,11 @@ nears the head). Then:
 - the cells whose row holds a whole group contain every pose holding the group: their
   bounding box is ``group_box``.
 
+A wide margin can let a few cells "cover" the points where no real poses do (K too low
+by one costs the bound a dwell), so a cell whose row no cell centre's true set contains
+is split into four, with the smaller margin of the smaller cell, up to ``REFINE`` rounds;
+the children partition the parent, so both properties above still hold.
+
 The margin. Moving the head from a pose by (dp, dt) turns the camera frame by at most
 |dp| + |dt| (a composition of two rotations) and moves the camera centre by at most
 r (|dp| + |dt|), r = |tilt offset| + |camera offset|; a point at distance D >= D_min from the
