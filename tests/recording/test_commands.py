@@ -69,11 +69,13 @@ def test_replay_recomputes_a_recording_cut_short(simulated, tmp_path, capsys):
         summary_ = make_reader(f).get_summary()
     assert summary_ is not None
     chunks = sorted(summary_.chunk_indexes, key=lambda c: c.chunk_start_offset)
-    # At most 500 messages a chunk, however fast the machine: the run's second half starts
-    # in a chunk after the first. Killed as that chunk began to be written:
-    half = chunks[-1].message_end_time / 2
-    lost = next(c for c in chunks if c.message_end_time > half)
-    assert lost is not chunks[0]
+    # At most 500 messages a chunk, so the run's samples span several chunks however fast
+    # the machine (a fast one fills them by count before the 0.5 s timer closes one). Killed
+    # as a chunk after the first, holding part of the run's second half, began to be written
+    # (the last chunk by offset can hold only messages stamped early, e.g. END's):
+    assert len(chunks) >= 2
+    half = max(c.message_end_time for c in chunks) / 2
+    lost = next(c for c in chunks[1:] if c.message_end_time > half)
     data = path.read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: lost.chunk_start_offset + 16])
