@@ -7,6 +7,7 @@ Importing this package registers the built-in policies; a new policy is a module
 from . import (  # noqa: F401  (registration)
                    coverage,  # noqa: F401  (registration, after the paper's three)
                    paper,
+                   paper_code,  # noqa: F401  (registration: the published code's two)
                    round_robin,
                    scan,
 )
