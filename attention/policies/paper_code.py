@@ -1,8 +1,9 @@
 """The paper's policies as its published code ran them (gb_attention 1.0.0), not as its text.
 
-:class:`PaperCodePolicy` (``paper-code``: OptimizedAttentionServerNode) and
-:class:`RoundRobinCodePolicy` (``round-robin-code``: RoundRobinAttentionServerNode) model
-what that code does differently from section 4's text, each on purpose:
+:class:`PaperCodePolicy` (``paper-code``: OptimizedAttentionServerNode),
+:class:`RoundRobinCodePolicy` (``round-robin-code``: RoundRobinAttentionServerNode) and
+:class:`ScanCodePolicy` (``scan-code``: SimpleAttentionServerNode) model what that code
+does differently from section 4's text, each on purpose:
 
 - Aim: yaw = atan2(y, x) and pitch = atan2(z, x) of the point seen from the pan joint's
   origin, unturned: the elevation divides by x, not by the horizontal range, and the tilt
@@ -21,6 +22,8 @@ what that code does differently from section 4's text, each on purpose:
   half the field of view (29 x 22.5 deg) of the goal, with travel the guess max(1 s,
   |d yaw| + |d pitch| rad as seconds) for ``paper-code`` and its initial 1 s, never
   updated, for ``round-robin-code``; ``paper-code`` also moves on 5 s after a command.
+- The scan: our sweep (:class:`attention.policies.scan.ScanPolicy`, the same pattern) over
+  the box of the code's angles, every stop a 1 s move and no dwell.
 
 The server still waits for the real arrival; the dwell asked for is the rest of the
 code's wait after that arrival, on the move's own profile. docs/reproduction.md measures
@@ -30,13 +33,16 @@ what each difference does to the paper's claims.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
 from ..movetime import joint_time
 from .base import Context, Decision, HeadState, PointView, Policy, register
+from .scan import ScanPolicy
 
-__all__ = ["PaperCodePolicy", "RoundRobinCodePolicy", "one_second_velocity", "time_to_reach"]
+__all__ = ["PaperCodePolicy", "RoundRobinCodePolicy", "ScanCodePolicy", "code_angles",
+           "one_second_velocity", "time_to_reach"]
 
 # AttentionServerNode.hpp / .cpp, OptimizedAttentionServerNode.cpp (gb_attention 1.0.0).
 CODE_WINDOW = (math.radians(58.0) / 2.0, math.radians(45.0) / 2.0)   # FOVEA_YAW, _PITCH
@@ -69,6 +75,22 @@ def one_second_velocity(distance: float, duration: float, velocity: float,
     if d == 0.0 or half * half < acceleration * d:
         return velocity
     return min(velocity, half - math.sqrt(half * half - acceleration * d))
+
+
+def code_angles(view: PointView, ctx: Context) -> tuple[np.ndarray, np.ndarray]:
+    """The code's (yaw, pitch): atan2(y, x) and atan2(z, x) from the pan joint, unturned."""
+    rel = view.xyz - np.asarray(ctx.head.pan_axis)
+    return np.arctan2(rel[:, 1], rel[:, 0]), np.arctan2(rel[:, 2], rel[:, 0])
+
+
+def _one_second(pan: float, tilt: float, state: HeadState, ctx: Context,
+                duration: float) -> float:
+    """The peak speed of the longer joint's move that makes the move take ``duration``."""
+    d = (abs(pan - state.pan), abs(tilt - state.tilt))
+    mt = ctx.move_time
+    j = 0 if d[0] >= d[1] else 1
+    return one_second_velocity(d[j], duration, (mt.pan_velocity, mt.tilt_velocity)[j],
+                               (mt.pan_acceleration, mt.tilt_acceleration)[j])
 
 
 @register
@@ -108,10 +130,7 @@ class PaperCodePolicy(Policy):
                 self._epoch[pid] = join
 
     def _angles(self, view: PointView, ctx: Context) -> tuple[np.ndarray, np.ndarray]:
-        if self.aim == "exact":
-            return view.pan, view.tilt
-        rel = view.xyz - np.asarray(ctx.head.pan_axis)
-        return np.arctan2(rel[:, 1], rel[:, 0]), np.arctan2(rel[:, 2], rel[:, 0])
+        return (view.pan, view.tilt) if self.aim == "exact" else code_angles(view, ctx)
 
     def select(self, view: PointView, state: HeadState, ctx: Context) -> Decision:
         self._sync(view)
@@ -142,8 +161,8 @@ class PaperCodePolicy(Policy):
         vmax = (mt.pan_velocity, mt.tilt_velocity)[longer]
         acc = (mt.pan_acceleration, mt.tilt_acceleration)[longer]
         dist = d[longer]
-        velocity = vmax if self.move_time is None else one_second_velocity(
-            dist, self.move_time, vmax, acc)
+        velocity = vmax if self.move_time is None else _one_second(
+            pan, tilt, state, ctx, self.move_time)
         arrival = float(joint_time(dist, velocity, acc)) if dist > 0 else 0.0
         # Both joints follow one normalised path: inside the window once the remaining
         # fraction of the move is below every joint's window / distance.
@@ -162,3 +181,23 @@ class RoundRobinCodePolicy(PaperCodePolicy):
 
     name = "round-robin-code"
     by_movement = False
+
+
+@register
+class ScanCodePolicy(ScanPolicy):
+    """The code's scan: the sweep over the code's angles, 1 s moves, no dwell."""
+
+    name = "scan-code"
+
+    def __init__(self, move_time: float = 1.0, step_fraction: float = 0.5):
+        super().__init__(dwell=0.0, step_fraction=step_fraction)
+        self.move_time = float(move_time)
+
+    def select(self, view: PointView, state: HeadState, ctx: Context) -> Decision:
+        yaw, pitch = code_angles(view, ctx)
+        (plo, phi), (tlo, thi) = ctx.head.pan_limits, ctx.head.tilt_limits
+        d = super().select(replace(view, pan=np.clip(yaw, max(-MAX_YAW, plo), min(MAX_YAW, phi)),
+                                   tilt=np.clip(pitch, max(-MAX_PITCH, tlo),
+                                                min(MAX_PITCH, thi))), state, ctx)
+        assert d.pan is not None and d.tilt is not None     # the sweep always moves
+        return replace(d, velocity=_one_second(d.pan, d.tilt, state, ctx, self.move_time))

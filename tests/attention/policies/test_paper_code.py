@@ -116,3 +116,15 @@ def test_points_join_with_the_head_of_the_lists_epoch_and_leave_it():
     assert p._epoch["t.b.0"] <= max(p._epoch[i] for i in v3.ids)
     p.select(view(LINE[:2], ids=v3.ids[:2]), HeadState(0.0, 0.0), CTX)
     assert set(p._list) == set(v3.ids[:2])
+
+
+def test_scan_code_sweeps_the_code_angles_in_one_second_moves_without_dwell():
+    v = view([(2.0, 0.6, 0.4), (2.0, -0.6, 1.2)])
+    d = make_policy("scan-code").select(v, HeadState(0.0, 0.0), CTX)
+    yaw = np.arctan2(v.xyz[:, 1], v.xyz[:, 0])
+    pitch = np.arctan2(v.xyz[:, 2] - 1.0, v.xyz[:, 0])
+    assert d.dwell == 0.0 and d.credit_mode == "sweep"
+    assert min(yaw) <= d.pan <= max(yaw)             # a column of the code angles' box
+    assert d.tilt == pytest.approx(min(pitch)) or d.tilt == pytest.approx(max(pitch))
+    longer = max(abs(d.pan), abs(d.tilt))
+    assert float(joint_time(longer, d.velocity, 8.0)) == pytest.approx(1.0)
