@@ -6,27 +6,31 @@ figures need), :func:`table_rows` gives the numbers of the paper's Table 1. Resu
 plain JSON-ready data: ``{"schema", "duration_s", "dwell_s", "seed", "scenes": {scene:
 {"points", "lower_bound_s", "lower_bound", "picture", "policies": {policy: run}}}}``, a run
 holding its ``summary`` (without the per-point maps), ``series``, ``epochs`` and, for
-``coverage``, its final ``plan``. With ``jobs > 1`` trials run in a process pool (forked
-when the caller holds a single thread, else spawned: a fork copies held locks), and the
-pool is shut down and joined before :func:`run_grid` returns or raises, Ctrl-C included.
+``coverage``, its final ``plan``, and ``counts`` (:mod:`attention.trials.counting`: the
+same run counted as fovea entries and as the published code's log). ``head`` replaces
+every scene's head file (``--head``). With ``jobs > 1`` trials run in a process pool
+(:func:`attention.trials.pool.run_tasks`).
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
+from .pool import run_tasks
+
 __all__ = ["SCENES", "POLICIES", "run_one", "run_grid", "fovea_curve", "table_rows",
-           "scene_picture"]
+           "scene_picture", "scene_phase_list"]
 
 #: The paper's scenes (experiment 1, then experiment 2 with one, two and three tables).
 SCENES = ("exp1", "exp2_one_table", "exp2_two_tables", "exp2_three_tables")
-#: The paper's policy, its two baselines, and ours.
-POLICIES = ("paper", "round-robin", "scan", "coverage")
+#: The paper's policy, its two baselines, ours, and the paper's three as its code ran them.
+POLICIES = ("paper", "round-robin", "scan", "coverage", "paper-code", "round-robin-code",
+            "scan-code")
 #: Resolution of the series kept for the figures (seconds).
 SERIES_STEP_S = 0.25
 
@@ -66,16 +70,26 @@ def _plan_data(policy: Any) -> dict[str, Any] | None:
 
 
 def run_one(scene: str, policy: str, duration: float | None = None, seed: int = 0,
-            dwell: float = 1.0) -> dict[str, Any]:
-    """One trial of a bundled scene (or a scenario path) with a policy by name."""
+            dwell: float = 1.0, head: Any = None, *, scenario: Any = None,
+            policy_options: dict[str, Any] | None = None, bound: bool = True
+            ) -> dict[str, Any]:
+    """One trial of a bundled scene (or a scenario path) with a policy by name.
+
+    ``head`` (a ``HeadConfig``) replaces the scene's head; ``scenario`` is run instead of
+    loading ``scene`` (which then only names it); ``policy_options`` go to the policy;
+    ``bound=False`` skips the scene's lower bound."""
     from ..policies import make_policy
     from .bounds import lower_bound_reporter
+    from .counting import count_listeners, counts
     from .scenario_file import bundled_scenarios, load_scenario
     from .simulate import simulate
 
-    bundled = bundled_scenarios()
-    scenario = load_scenario(bundled.get(scene, scene))
-    pol = make_policy(policy)
+    if scenario is None:
+        scenario = load_scenario(bundled_scenarios().get(scene, scene))
+    if head is not None:
+        scenario = replace(scenario, head=head)
+    pol = make_policy(policy, **(policy_options or {}))
+    logs = count_listeners(scenario.head_config())
     captured: dict[str, Any] = {}
 
     def series(sim: Any, report: Any) -> dict[str, Any]:
@@ -84,17 +98,19 @@ def run_one(scene: str, policy: str, duration: float | None = None, seed: int = 
                                for k, v in e.items()} for e in report.epochs]
         return {}
 
+    reporters = [lower_bound_reporter, series] if bound else [series]
     result = simulate(scenario, pol, duration=duration, seed=seed, dwell=dwell,
-                      record_timeline=True, reporters=[lower_bound_reporter, series])
+                      record_timeline=True, reporters=reporters,
+                      listeners=list(logs.values()))
     summary = result.summary()
     for k in ("per_point_max_s", "per_point_max_observed_s"):
         summary.pop(k, None)
     return {"scene": scene, "policy": policy, "summary": summary,
             "series": captured.get("series", {}), "epochs": captured.get("epochs", []),
-            "plan": _plan_data(pol), "wall_s": result.wall_s}
+            "plan": _plan_data(pol), "counts": counts(logs), "wall_s": result.wall_s}
 
 
-def scene_picture(scene: str) -> dict[str, Any]:
+def scene_picture(scene: str, head: Any = None) -> dict[str, Any]:
     """What the scene pictures draw: the head, the tables (the frames placed in the robot
     frame) and the points of the scene's largest static phase, in the robot frame, with
     their target poses; ``static``: the scene has no events."""
@@ -103,6 +119,8 @@ def scene_picture(scene: str) -> dict[str, Any]:
     from .scenario_file import bundled_scenarios, load_scenario
 
     scenario = load_scenario(bundled_scenarios().get(scene, scene))
+    if head is not None:
+        scenario = replace(scenario, head=head)
     config = scenario.head_config()
     head = HeadModel.from_config(config)
     phases = scene_phases(scenario)
@@ -123,16 +141,19 @@ def scene_picture(scene: str) -> dict[str, Any]:
     }
 
 
-def _context() -> Any:
-    """``fork`` when this process runs a single thread (fast, and the caller's main
-    module need not be importable), else ``spawn`` (forking a process that holds
-    threads can copy a held lock)."""
-    import multiprocessing
-    import threading
+def scene_phase_list(scene: str, head: Any = None, duration: float | None = None,
+                     scenario: Any = None) -> list[dict[str, Any]]:
+    """The scene's static phases as ``[{"start_s", "end_s", "points"}]`` (the claims
+    tell experiment 1's one-table epochs from its two-table ones by them)."""
+    from .bounds import scene_phases
+    from .scenario_file import bundled_scenarios, load_scenario
 
-    if threading.active_count() == 1 and "fork" in multiprocessing.get_all_start_methods():
-        return multiprocessing.get_context("fork")
-    return multiprocessing.get_context("spawn")
+    if scenario is None:
+        scenario = load_scenario(bundled_scenarios().get(scene, scene))
+    if head is not None:
+        scenario = replace(scenario, head=head)
+    return [{"start_s": p.start_s, "end_s": p.end_s, "points": len(p.ids)}
+            for p in scene_phases(scenario, duration)]
 
 
 def _job(args: tuple) -> dict[str, Any]:
@@ -141,12 +162,13 @@ def _job(args: tuple) -> dict[str, Any]:
 
 def run_grid(scenes: Sequence[str] = SCENES, policies: Sequence[str] = POLICIES, *,
              duration: float | None = None, seed: int = 0, dwell: float = 1.0, jobs: int = 1,
-             progress: Progress | None = None) -> dict[str, Any]:
+             head: Any = None, progress: Progress | None = None) -> dict[str, Any]:
     """Every scene x policy trial; see the module docstring for the result's shape.
 
     ``progress(done, total, run)`` is called as each trial finishes (in completion order;
     the results are put back in grid order)."""
-    tasks = [(scene, policy, duration, seed, dwell) for scene in scenes for policy in policies]
+    tasks = [(scene, policy, duration, seed, dwell, head)
+             for scene in scenes for policy in policies]
     total = len(tasks)
     runs: dict[tuple[str, str], dict[str, Any]] = {}
     wall0 = time.perf_counter()
@@ -156,19 +178,7 @@ def run_grid(scenes: Sequence[str] = SCENES, policies: Sequence[str] = POLICIES,
         if progress is not None:
             progress(len(runs), total, run)
 
-    if jobs <= 1 or total <= 1:
-        for task in tasks:
-            done(_job(task))
-    else:
-        pool = ProcessPoolExecutor(max_workers=min(jobs, total), mp_context=_context())
-        try:
-            pending = {pool.submit(_job, task) for task in tasks}
-            while pending:
-                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    done(fut.result())
-        finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+    run_tasks(_job, tasks, jobs, done)
 
     out: dict[str, Any] = {"schema": 1, "duration_s": None, "dwell_s": dwell, "seed": seed,
                            "scenes": {}}
@@ -182,7 +192,8 @@ def run_grid(scenes: Sequence[str] = SCENES, policies: Sequence[str] = POLICIES,
             entry.setdefault("lower_bound", s.get("lower_bound"))
             out["duration_s"] = s["duration_s"] if out["duration_s"] is None else out["duration_s"]
             entry["policies"][policy] = run
-        entry["picture"] = scene_picture(scene)
+        entry["phases"] = scene_phase_list(scene, head, out["duration_s"])
+        entry["picture"] = scene_picture(scene, head)
         out["scenes"][scene] = entry
     out["wall_s"] = time.perf_counter() - wall0
     return out

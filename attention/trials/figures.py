@@ -24,6 +24,9 @@ POLICY_STYLE = {
     "round-robin": {"color": "#ff7f0e", "marker": "s", "label": "round robin"},
     "scan": {"color": "#2ca02c", "marker": "^", "label": "scan"},
     "coverage": {"color": "#d62728", "marker": "D", "label": "coverage (ours)"},
+    "paper-code": {"color": "#9467bd", "marker": "v", "label": "paper, as its code"},
+    "round-robin-code": {"color": "#8c564b", "marker": "P", "label": "round robin, as its code"},
+    "scan-code": {"color": "#7f7f7f", "marker": "X", "label": "scan, as its code"},
 }
 _TITLES = {
     "exp1": "experiment 1: 2 tables, table 2 on/off every 30 s",

@@ -66,7 +66,8 @@ class Simulation:
     def __init__(self, scenario: Scenario, policy: Policy | str = "paper", *, seed: int = 0,
                  dwell: float = 1.0, tick: float = 0.025, record_timeline: bool = False,
                  settle_velocity: float = 0.05,
-                 servo_options: dict[str, dict[str, Any]] | None = None, **server_options: Any):
+                 servo_options: dict[str, dict[str, Any]] | None = None,
+                 listeners: Sequence[Any] = (), **server_options: Any):
         from neck_driver.clock import SimClock
 
         self.scenario = scenario
@@ -88,7 +89,8 @@ class Simulation:
             server = AttentionServer(
                 self.graph, self.neck, config=self.config, policy=self.policy, clock=self.clock,
                 robot=scenario.robot, dwell=dwell, tick=tick, seed=seed,
-                settle_velocity=settle_velocity, listeners=[MetricsRecorder(self.metrics)],
+                settle_velocity=settle_velocity,
+                listeners=[MetricsRecorder(self.metrics), *listeners],
                 **server_options)
             self.t0 = self.clock.now()
             self.metrics.start(self.t0)
@@ -134,14 +136,15 @@ def simulate(scenario: Scenario | str | Path, policy: Policy | str = "paper", *,
              duration: float | None = None, seed: int = 0, dwell: float = 1.0,
              tick: float = 0.025, record_timeline: bool = False,
              reporters: Sequence[Callable[[Simulation, Report], dict[str, Any]]] = (),
-             **server_options: Any) -> RunResult:
+             listeners: Sequence[Any] = (), **server_options: Any) -> RunResult:
     """Run one trial in simulated time and return its metrics.
 
     ``scenario`` is a :class:`Scenario` or a path (loaded and validated first: a bad file
     raises :class:`attention.trials.scenario_file.ScenarioError` before anything is built).
     ``duration`` overrides the scenario's. Each of ``reporters`` is called with the
     finished :class:`Simulation` and its report, before the stack is closed; the keys it
-    returns join the summary (e.g. a lower bound of the scene). ``server_options`` go to
+    returns join the summary (e.g. a lower bound of the scene). ``listeners`` hear the
+    server's events after the metrics (other counts of the same run). ``server_options`` go to
     :class:`AttentionServer` (``arrive_tolerance``, ``watchdog_s``, ``rest``, ...).
     """
     if not isinstance(scenario, Scenario):
@@ -151,7 +154,8 @@ def simulate(scenario: Scenario | str | Path, policy: Policy | str = "paper", *,
         raise ValueError(f"duration must be > 0 s, got {duration}")
     wall0 = time.perf_counter()
     with Simulation(scenario, policy, seed=seed, dwell=dwell, tick=tick,
-                    record_timeline=record_timeline, **server_options) as sim:
+                    record_timeline=record_timeline, listeners=listeners,
+                    **server_options) as sim:
         report = sim.run(duration)
         wall = time.perf_counter() - wall0
         name = sim.policy.name or type(sim.policy).__name__
