@@ -1,9 +1,10 @@
 """``neck simulate``: run an attention scenario on the emulated head in simulated time.
 
-    neck simulate SCENARIO --policy {paper,round-robin,scan} [--duration S] [--seed N] [--json]
+    neck simulate SCENARIO --policy NAME [--duration S] [--seed N] [--head NAME|FILE] [--json]
 
 SCENARIO is a scenario file or a bundled scene's name; the ``--policy`` choices come from
-the policy registry. A bad scenario or argument exits 2 before anything runs.
+the policy registry; ``--head`` runs the scene on a preset head (``tiago``) or a head file
+instead of its own. A bad scenario or argument exits 2 before anything runs.
 """
 
 from __future__ import annotations
@@ -35,6 +36,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="simulated seconds (default: the scenario's duration)")
     p.add_argument("--seed", type=int, default=0, metavar="N",
                    help="seed of the emulator and the policy's random generator (default 0)")
+    p.add_argument("--head", metavar="NAME|FILE", default=None,
+                   help="run on this head instead of the scenario's: a preset (default, "
+                        "tiago) or a head file")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run_simulate)
 
@@ -64,6 +68,17 @@ def run_simulate(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         print(f"neck simulate: bad scenario: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    if args.head is not None:
+        from dataclasses import replace
+
+        from neck_driver.errors import ConfigError
+        from neck_driver.presets import load_head
+
+        try:
+            scenario = replace(scenario, head=load_head(args.head))
+        except ConfigError as exc:
+            print(f"neck simulate: bad --head: {exc}", file=sys.stderr)
+            return EXIT_USAGE
     result = simulate(scenario, args.policy, duration=args.duration, seed=args.seed,
                       reporters=summary_reporters())
     summary = result.summary()

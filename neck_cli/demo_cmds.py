@@ -1,9 +1,10 @@
 """``neck demo``: the paper's experiments on the emulated head; a table in the shape of its
-Table 1, the figures and ``results.json``.
+Table 1, the paper's claims checked one by one, the figures and ``results.json``.
 
-    neck demo [--out DIR] [--duration S | --quick] [--jobs N] [--seed N]
+    neck demo [--out DIR] [--duration S | --quick] [--jobs N] [--seed N] [--head NAME|FILE]
 
-An ``--out`` that cannot be a writable directory is exit 2, checked before any trial runs.
+An ``--out`` that cannot be a writable directory, or a ``--head`` that is neither a preset
+nor a valid head file, is exit 2, checked before any trial runs.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import json
 import math
 import os
 import sys
+import textwrap
 import time
 from pathlib import Path
 from typing import Any
@@ -46,9 +48,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     length.add_argument("--quick", action="store_true",
                         help=f"{QUICK_S:g} s trials: a smoke test of the whole pipeline")
     p.add_argument("--jobs", type=int, default=2, metavar="N",
-                   help="worker processes for the 16 trials (default 2; 1: in this process)")
+                   help="worker processes for the trials (default 2; 1: in this process)")
     p.add_argument("--seed", type=int, default=0, metavar="N",
                    help="seed of the emulator and the policies (default 0)")
+    p.add_argument("--head", metavar="NAME|FILE", default=None,
+                   help="the head every scene runs on: a preset (default, tiago: the paper's "
+                        "robot) or a head file (default: the scenes' own, the demo head)")
     p.set_defaults(func=run_demo)
 
 
@@ -110,6 +115,26 @@ def format_table(results: dict[str, Any], rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def claims_of(results: dict[str, Any]) -> list[dict[str, Any]]:
+    """The paper's claims on these runs: as its text's policies, then as its code's."""
+    from attention.trials.claims import CODE_ROLES, compute_claims
+
+    return compute_claims(results) + compute_claims(results, CODE_ROLES)
+
+
+def format_claims(claims: list[dict[str, Any]]) -> str:
+    lines = ["The paper's claims (section 5), checked on these runs "
+             "(docs/reproduction.md: each rule, and why one fails):"]
+    for c in claims:
+        lines.append(f"  {'holds' if c['holds'] else 'FAILS':<6} {c['id']:<38} {c['source']}")
+        for what in ("paper", "ours"):
+            lines.append(textwrap.fill(f"{what + ':':<6} {c[what]}", width=100,
+                                       initial_indent=" " * 9, subsequent_indent=" " * 16))
+    held = sum(c["holds"] for c in claims)
+    lines.append(f"  {held} of {len(claims)} hold")
+    return "\n".join(lines)
+
+
 def _out_problem(out: Path) -> str | None:
     """Why ``out`` cannot be the output directory, or None: it, or else its nearest existing
     parent (where it would be created), must be a writable directory."""
@@ -142,6 +167,16 @@ def run_demo(args: argparse.Namespace) -> int:
         print(f"neck demo: --seed must be a non-negative integer, got {args.seed}",
               file=sys.stderr)
         return EXIT_USAGE
+    head = None
+    if args.head is not None:
+        from neck_driver.errors import ConfigError
+        from neck_driver.presets import load_head
+
+        try:
+            head = load_head(args.head)
+        except ConfigError as exc:
+            print(f"neck demo: bad --head: {exc}", file=sys.stderr)
+            return EXIT_USAGE
     out = Path(args.out)
     problem = _out_problem(out)
     if problem:
@@ -155,8 +190,12 @@ def run_demo(args: argparse.Namespace) -> int:
         return EXIT_FAIL
     jobs = max(1, min(args.jobs, os.cpu_count() or 1))
     t0 = time.perf_counter()
-    print(f"neck demo: 16 trials ({'scenario length' if duration is None else f'{duration:g} s'}"
-          f" simulated each) on {jobs} process{'es' if jobs > 1 else ''} ...", file=sys.stderr)
+    from attention.trials.experiments import POLICIES, SCENES
+
+    print(f"neck demo: {len(POLICIES) * len(SCENES)} trials "
+          f"({'scenario length' if duration is None else f'{duration:g} s'} simulated each) "
+          f"on {jobs} process{'es' if jobs > 1 else ''}"
+          f"{'' if args.head is None else f', head {args.head}'} ...", file=sys.stderr)
 
     def progress(done: int, total: int, run: dict[str, Any]) -> None:
         s = run["summary"]
@@ -165,13 +204,18 @@ def run_demo(args: argparse.Namespace) -> int:
               f"max unattended {s['unattended_s']['max']:5.1f} s   "
               f"(elapsed {time.perf_counter() - t0:4.1f} s)", file=sys.stderr, flush=True)
 
-    results = run_grid(duration=duration, seed=args.seed, jobs=jobs, progress=progress)
+    results = run_grid(duration=duration, seed=args.seed, jobs=jobs, head=head,
+                       progress=progress)
     rows = table_rows(results)
+    results["head"] = args.head or "scenes"
     results["table"] = rows
+    results["claims"] = claims_of(results)
     results["figures"] = []
     results["wall_s"] = time.perf_counter() - t0
     # The table and every number first: no result is lost to a drawing that fails.
     print(format_table(results, rows))
+    print()
+    print(format_claims(results["claims"]))
     print()
     if not _write_results(results, out):
         return EXIT_FAIL

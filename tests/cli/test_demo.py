@@ -1,5 +1,6 @@
-"""`neck demo`: the whole pipeline on short trials - the grid of 16 runs (in two worker
-processes), the Table-1-shaped printout, the PNG figures and results.json."""
+"""`neck demo`: the whole pipeline on short trials - the grid of runs (in two worker
+processes), the Table-1-shaped printout, the paper's claims, the PNG figures and
+results.json."""
 
 from __future__ import annotations
 
@@ -48,13 +49,23 @@ def test_demo_writes_its_table_figures_and_json(tmp_path, capsys):
             assert {"max", "mean", "median"} <= set(s["unattended_s"])
             assert len(run["series"]["t"]) == len(run["series"]["fovea_fraction"]) > 10
         assert entry["policies"]["coverage"]["plan"]["fixations"]
+    # The claims, computed on these runs, printed after the table and kept in the JSON.
+    claims = results["claims"]
+    assert claims and results["head"] == "scenes"
+    for c in claims:
+        assert {"id", "text", "paper", "ours", "holds"} <= set(c)
+        assert isinstance(c["holds"], bool) and isinstance(c["ours"], str)
+        assert table.index(c["id"]) > table.index("Table 1")
+    assert {c["id"] for c in claims} >= {"fig7_one_table_about_5s", "table1_rr_more_points",
+                                         "fig7_one_table_about_5s.code"}
     row = results["table"][0]
     assert {"scene", "policy", "seen_mean", "seen_median", "seen_max", "observed_mean",
             "observed_median", "observed_max", "attended", "lower_bound_s",
             "max_over_bound"} <= set(row)
 
 
-@pytest.mark.parametrize("argv", [["--duration", "-3"], ["--jobs", "0"], ["--seed", "-1"]])
+@pytest.mark.parametrize("argv", [["--duration", "-3"], ["--jobs", "0"], ["--seed", "-1"],
+                                  ["--head", "nosuch"], ["--head", "/no/such/head.toml"]])
 def test_demo_bad_values_exit_2_and_write_nothing(tmp_path, argv):
     assert main(["demo", "--out", str(tmp_path / "x")] + argv) == 2
     assert not (tmp_path / "x").exists()

@@ -97,6 +97,30 @@ def test_cli_json(capsys):
     assert out["points"] == 10 and isinstance(out["epoch_times_s"], list)
 
 
+def test_cli_head_runs_the_scene_on_that_head(capsys, tmp_path):
+    from dataclasses import replace
+
+    from neck_driver.presets import load_head, preset_path
+
+    def cli(*argv):
+        assert main(["simulate", "exp2_one_table", "--duration", "8", "--json", *argv]) == 0
+        out = json.loads(capsys.readouterr().out)
+        out.pop("wall_s")
+        return out
+
+    scenario = load_scenario(bundled_scenarios()["exp2_one_table"])
+    direct = simulate(replace(scenario, head=load_head("tiago")), "paper", duration=8.0)
+    tiago = cli("--head", "tiago")
+    assert tiago["rotation_rad"] == direct.summary()["rotation_rad"]
+    assert tiago["rotation_rad"] != cli()["rotation_rad"]          # not the scene's head
+    assert cli("--head", str(preset_path("tiago")))["rotation_rad"] == tiago["rotation_rad"]
+    bad = tmp_path / "head.toml"
+    bad.write_text("[pan]\nid = 300\n")
+    for spec in ("nosuch", str(bad)):
+        assert main(["simulate", "exp2_one_table", "--head", spec]) == 2
+    assert capsys.readouterr().out == ""
+
+
 def test_cli_readable_summary_and_bundled_names(capsys):
     assert main(["simulate", "exp2_one_table", "--duration", "3"]) == 0
     out = capsys.readouterr().out
