@@ -11,6 +11,7 @@ holds) and, for each claim, the changes that make it hold or fail.
 
     python tools/bench_reproduction.py [--json] [--markdown] [--figure PNG]
                                        [--heads default,tiago] [--jobs N] [--duration S]
+                                       [--variants K,...] [--from SAVED.json]
 
 ``--json`` prints the whole result (the baseline runs, every variant's claims) as one JSON
 object; ``--markdown`` the tables of docs/reproduction.md; ``--figure`` writes the
@@ -115,7 +116,15 @@ def main(argv: list[str] | None = None) -> int:
                     help="simulated seconds per trial (default: the scenes' 120 s)")
     ap.add_argument("--variants", default=None,
                     help="comma-separated variant keys (default: all)")
+    ap.add_argument("--from", dest="source", metavar="JSON", default=None,
+                    help="print or draw a result saved by --json instead of running")
     args = ap.parse_args(argv)
+    if args.source:
+        try:
+            saved = json.loads(Path(args.source).read_text())
+        except (OSError, ValueError) as exc:
+            ap.error(f"--from {args.source}: not a saved result ({exc})")
+        return _output(saved, args)
     heads = [h for h in args.heads.split(",") if h]
     variants = VARIANTS
     if args.variants:
@@ -141,6 +150,10 @@ def main(argv: list[str] | None = None) -> int:
     result = run_reproduction(heads, variants, duration=args.duration, jobs=args.jobs,
                               progress=counted)
     result["trials"] = count[0]
+    return _output(result, args)
+
+
+def _output(result: dict, args: argparse.Namespace) -> int:
     if args.figure:
         from attention.trials.reproduction_figure import write_sensitivity_figure
 
