@@ -1,10 +1,12 @@
 """``neck simulate``: run an attention scenario on the emulated head in simulated time.
 
-    neck simulate SCENARIO --policy NAME [--duration S] [--seed N] [--head NAME|FILE] [--json]
+    neck simulate SCENARIO [--policy NAME] [--duration S] [--head NAME|FILE] [--json]
 
 SCENARIO is a scenario file or a bundled scene's name; the ``--policy`` choices come from
 the policy registry; ``--head`` runs the scene on a preset head (``tiago``) or a head file
-instead of its own. A bad scenario or argument exits 2 before anything runs.
+instead of its own. A bad scenario or argument exits 2 before anything runs. There is no
+seed: a trial is deterministic (simulated clock, no noise, ties broken by arrival order),
+so a seed would change nothing.
 """
 
 from __future__ import annotations
@@ -34,8 +36,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="selection policy (default: paper)")
     p.add_argument("--duration", type=float, metavar="S",
                    help="simulated seconds (default: the scenario's duration)")
-    p.add_argument("--seed", type=int, default=0, metavar="N",
-                   help="seed of the emulator and the policy's random generator (default 0)")
     p.add_argument("--head", metavar="NAME|FILE", default=None,
                    help="run on this head instead of the scenario's: a preset (default, "
                         "tiago) or a head file")
@@ -59,10 +59,6 @@ def run_simulate(args: argparse.Namespace) -> int:
         print(f"neck simulate: --duration must be a positive number of seconds, "
               f"got {args.duration}", file=sys.stderr)
         return EXIT_USAGE
-    if args.seed < 0:  # numpy's generators take non-negative seeds only
-        print(f"neck simulate: --seed must be a non-negative integer, got {args.seed}",
-              file=sys.stderr)
-        return EXIT_USAGE
     try:
         scenario = load_scenario(scenario_path(args.scenario))
     except ScenarioError as exc:
@@ -79,7 +75,7 @@ def run_simulate(args: argparse.Namespace) -> int:
         except ConfigError as exc:
             print(f"neck simulate: bad --head: {exc}", file=sys.stderr)
             return EXIT_USAGE
-    result = simulate(scenario, args.policy, duration=args.duration, seed=args.seed,
+    result = simulate(scenario, args.policy, duration=args.duration,
                       reporters=summary_reporters())
     summary = result.summary()
     if args.json:
@@ -107,12 +103,18 @@ def format_summary(s: dict) -> str:
         f"  time with a point in fovea  {100 * s['fovea_fraction']:.1f} %",
         f"  neck rotation               {s['rotation_rad']:.1f} rad",
     ]
+    track = s.get("tracking_error_rad")
+    if track is not None:
+        lines.append(f"  tracking error (moving)     mean {track['mean']:.3f}  "
+                     f"max {track['max']:.3f} rad")
     if s.get("lower_bound_s") is not None:
         ratio = s.get("bound_ratio")  # null for a bound of 0 s (one point, say)
         lines.append(f"  lower bound of max (dwell)  {s['lower_bound_s']:.2f} s  "
                      f"(max / bound {'-' if ratio is None else f'{ratio:.2f}'})")
     if s["unreachable"]:
         lines.append(f"  unreachable points          {', '.join(s['unreachable'])}")
+    for e in s.get("ignored", []):
+        lines.append(f"  ignored want_see            {e['node']} ({e['type']}): {e['reason']}")
     if s.get("watchdog"):
         lines.append(f"  watchdog (head late)        {s['watchdog']}")
     return "\n".join(lines)

@@ -1,7 +1,7 @@
 """``neck demo``: the paper's experiments on the emulated head; a table in the shape of its
 Table 1, the paper's claims checked one by one, the figures and ``results.json``.
 
-    neck demo [--out DIR] [--duration S | --quick] [--jobs N] [--seed N] [--head NAME|FILE]
+    neck demo [--out DIR] [--duration S | --quick] [--jobs N] [--head NAME|FILE]
 
 An ``--out`` that cannot be a writable directory, or a ``--head`` that is neither a preset
 nor a valid head file, is exit 2, checked before any trial runs.
@@ -49,8 +49,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help=f"{QUICK_S:g} s trials: a smoke test of the whole pipeline")
     p.add_argument("--jobs", type=int, default=2, metavar="N",
                    help="worker processes for the trials (default 2; 1: in this process)")
-    p.add_argument("--seed", type=int, default=0, metavar="N",
-                   help="seed of the emulator and the policies (default 0)")
     p.add_argument("--head", metavar="NAME|FILE", default=None,
                    help="the head every scene runs on: a preset (default, tiago: the paper's "
                         "robot) or a head file (default: the scenes' own, the demo head)")
@@ -163,10 +161,6 @@ def run_demo(args: argparse.Namespace) -> int:
     if args.jobs < 1:
         print(f"neck demo: --jobs must be >= 1, got {args.jobs}", file=sys.stderr)
         return EXIT_USAGE
-    if args.seed < 0:  # numpy's generators take non-negative seeds only
-        print(f"neck demo: --seed must be a non-negative integer, got {args.seed}",
-              file=sys.stderr)
-        return EXIT_USAGE
     head = None
     if args.head is not None:
         from neck_driver.errors import ConfigError
@@ -204,8 +198,7 @@ def run_demo(args: argparse.Namespace) -> int:
               f"max unattended {s['unattended_s']['max']:5.1f} s   "
               f"(elapsed {time.perf_counter() - t0:4.1f} s)", file=sys.stderr, flush=True)
 
-    results = run_grid(duration=duration, seed=args.seed, jobs=jobs, head=head,
-                       progress=progress)
+    results = run_grid(duration=duration, jobs=jobs, head=head, progress=progress)
     rows = table_rows(results)
     results["head"] = args.head or "scenes"
     results["table"] = rows
