@@ -69,9 +69,9 @@ def write_sensitivity_figure(result: dict[str, Any], path: str | Path) -> Path:
     for row, head in zip(axes, heads):
         entry = result["heads"][head]
         _panel(row[0], entry, variants, "text",
-               f"head {head}: the paper's text (paper, round robin, scan)")
+               f"head {head}: the text's policies")
         _panel(row[1], entry, variants, "code",
-               f"head {head}: its code (paper-code, round-robin-code, scan-code)")
+               f"head {head}: the code's (*-code)")
     fig.suptitle("The paper's claims under one change at a time (green: holds, red: fails; "
                  "+ the change made it hold, x it broke it)", fontsize=11)
     fig.tight_layout()
