@@ -170,9 +170,10 @@ def simulate(scenario: Scenario | str | Path, policy: Policy | str = "paper", *,
     ``duration`` overrides the scenario's. Each of ``reporters`` is called with the
     finished :class:`Simulation` and its report, before the stack is closed; the keys it
     returns join the summary (e.g. a lower bound of the scene). ``listeners`` hear the
-    server after the metrics do, ``hooks`` run at every tick after the scenario's events (a
-    recorder, a live view, a pacer to wall time). ``servo_options`` go to
-    :func:`build_fake_neck` (:func:`dynamics_options` for a model). ``server_options`` go to
+    server after the metrics do (other counts of the same run, a recording's feed), ``hooks``
+    run at every tick after the scenario's events (a recorder, a live view, a pacer to wall
+    time). ``servo_options`` go to :func:`build_fake_neck` (:func:`dynamics_options` for a
+    model). ``server_options`` go to
     :class:`AttentionServer` (``arrive_tolerance``, ``watchdog_s``, ``rest``, ...).
     """
     if not isinstance(scenario, Scenario):
