@@ -100,10 +100,16 @@ def test_cli_json(capsys):
 def test_cli_head_runs_the_scene_on_that_head(capsys, tmp_path):
     from dataclasses import replace
 
+    from neck_driver.fake import dynamics
     from neck_driver.presets import load_head, preset_path
 
+    # The CLI names its model (ideal unless told); the direct call takes the suite's.
+    model, load = dynamics.default()
+    named = ["--dynamics", model] + (["--load", load] if model == "motor" else [])
+
     def cli(*argv):
-        assert main(["simulate", "exp2_one_table", "--duration", "8", "--json", *argv]) == 0
+        assert main(["simulate", "exp2_one_table", "--duration", "8", "--json", *named,
+                     *argv]) == 0
         out = json.loads(capsys.readouterr().out)
         out.pop("wall_s")
         return out
