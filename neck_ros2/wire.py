@@ -22,7 +22,8 @@ __all__ = [
     "ADMIN_SPACE", "NODE", "PUBLISHER", "SUBSCRIPTION", "SERVICE", "CLIENT",
     "RELIABLE", "BEST_EFFORT", "TRANSIENT_LOCAL", "VOLATILE", "KEEP_LAST", "KEEP_ALL",
     "CDR_LE", "CURRENT", "NAMED", "LAYOUTS", "WireError", "QoS", "NodeId", "Endpoint",
-    "Attachment", "mangle", "demangle", "check_node_name", "check_namespace", "expand_topic",
+    "Attachment", "mangle", "demangle", "check_domain", "check_node_name", "check_namespace",
+    "expand_topic",
     "dds_type_name", "ros_type_name", "topic_key", "node_token", "endpoint_token",
     "parse_token", "gid", "encode_attachment", "decode_attachment", "check_payload",
 ]
@@ -135,7 +136,7 @@ def _check_hash(type_hash: str) -> str:
     return type_hash
 
 
-def _check_domain(domain: int) -> int:
+def check_domain(domain: int) -> int:
     # rcl's limit for ROS_DOMAIN_ID; rmw_zenoh itself only needs a number.
     if isinstance(domain, bool) or not isinstance(domain, int) or not 0 <= domain <= 232:
         raise WireError(f"a ROS domain id is an integer 0..232, got {domain!r}", where="domain")
@@ -146,7 +147,7 @@ def topic_key(domain: int, topic: str, ros_type: str, type_hash: str) -> str:
     """The key expression of a topic's samples: ``<domain>/<topic>/<dds type>/<hash>``,
     the topic without its leading ``/`` and with its inner slashes kept."""
     name = expand_topic(topic)
-    return (f"{_check_domain(domain)}/{name.strip('/')}/{dds_type_name(ros_type)}/"
+    return (f"{check_domain(domain)}/{name.strip('/')}/{dds_type_name(ros_type)}/"
             f"{_check_hash(type_hash)}")
 
 
@@ -208,7 +209,7 @@ class NodeId:
     enclave: str = "/"
 
     def __post_init__(self) -> None:
-        _check_domain(self.domain)
+        check_domain(self.domain)
         if not isinstance(self.zid, str) or not re.fullmatch(r"[0-9a-f]{1,32}", self.zid):
             raise WireError(f"a Zenoh id is 1 to 32 hex digits, got {self.zid!r}", where="zid")
         _check_id(self.nid, "nid")
