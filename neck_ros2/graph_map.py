@@ -100,9 +100,9 @@ def edge_mutation(msg: Any, *, remove: bool = False) -> dict[str, Any]:
     """The kg mutation of an ``UPDATE`` (or, ``remove``, a ``REMOVE``) of an edge.
     A removal of something absent is not an error (``missing_ok``), as in theirs."""
     source, target, kind, text = edge_key(msg)
-    if kind == TEXT:
+    if text is not None:
         return (mutations.remove_edge(source, target, text, missing_ok=True) if remove
-                else mutations.add_edge(source, target, text))  # type: ignore[arg-type]
+                else mutations.add_edge(source, target, text))
     if remove:
         return mutations.remove_transform(source, target, missing_ok=True)
     tr = msg.content.tf_value.transform

@@ -168,10 +168,10 @@ class GraphProtocol:
                 self._check_size(msg.graph)
                 return self._merge_sync(msg.graph, author)
             if element == km.NODE and op in (km.UPDATE, km.REMOVE):
-                self._node(msg, op, author)
+                self._node(msg, op)
                 return []
             if element == km.EDGE and op in (km.UPDATE, km.REMOVE):
-                self._edge(msg.edge, op == km.REMOVE, author)
+                self._edge(msg.edge, op == km.REMOVE)
                 return []
             raise Unmapped("update", f"operation {op} on element {element} is not in the protocol")
         except Unmapped as exc:
@@ -195,9 +195,15 @@ class GraphProtocol:
     def _merge_sync(self, graph: Any, author: str) -> list[Any]:
         self.synced = True
         for node in graph.nodes:
-            self._guard(author, lambda n=node: self._node_update(n))
+            try:
+                self._node_update(node)
+            except Unmapped as exc:
+                self._drop(author, exc)
         for edge in graph.edges:
-            self._guard(author, lambda e=edge: self._edge(e, False, author))
+            try:
+                self._edge(edge, False)
+            except Unmapped as exc:
+                self._drop(author, exc)
         # Then what we hold and they lack.
         out: list[Any] = []
         for node in self.graph.nodes():
@@ -206,13 +212,7 @@ class GraphProtocol:
             out += self._bring_up_to_date(e.key)
         return self._out(out)
 
-    def _guard(self, author: str, apply: Callable[[], None]) -> None:
-        try:
-            apply()
-        except Unmapped as exc:
-            self._drop(author, exc)
-
-    def _node(self, msg: Any, op: int, author: str) -> None:
+    def _node(self, msg: Any, op: int) -> None:
         if op == km.UPDATE:
             self._node_update(msg.node)
             return
@@ -231,7 +231,7 @@ class GraphProtocol:
         self._theirs[(m["id"],)] = Node(m["id"], m["type"])
         self._apply(m)
 
-    def _edge(self, edge: Any, remove: bool, author: str) -> None:
+    def _edge(self, edge: Any, remove: bool) -> None:
         key = edge_key(edge)
         m = edge_mutation(edge, remove=remove)
         if remove:

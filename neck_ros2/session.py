@@ -236,7 +236,7 @@ class Ros2Session:
                     session, ep.key, cache=zenoh.ext.CacheConfig(max(qos.depth, 1)),
                     publisher_detection=True,
                     sample_miss_detection=zenoh.ext.MissDetectionConfig(
-                        sporadic_heartbeat=HEARTBEAT_S), **options)
+                        heartbeat=None, sporadic_heartbeat=HEARTBEAT_S), **options)
             else:
                 pub = session.declare_publisher(ep.key, **options)
             token = session.liveliness().declare_token(out.token_key)
