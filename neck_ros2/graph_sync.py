@@ -240,9 +240,13 @@ class GraphProtocol:
             self._theirs[key] = True
         else:
             try:
-                self._theirs[key] = _tf_state(Pose(m["xyz"], quat=m["quat"]))
+                theirs = self._theirs[key] = _tf_state(Pose(m["xyz"], quat=m["quat"]))
             except GraphError:
                 self._theirs[key] = _HELD
+            else:
+                ours = self._state(key)
+                if ours is not None and _same_tf(ours, theirs):
+                    return    # the same pose written another way: no change, no event
         self._apply(m)
 
     def _apply(self, mutation: dict) -> None:
@@ -276,6 +280,15 @@ class GraphProtocol:
 
 def _tf_state(pose: Pose) -> tuple:
     return (pose.xyz, pose.as_quat())
+
+
+def _same_tf(a: tuple, b: tuple, tol: float = 1e-9) -> bool:
+    """Two ``(xyz, quat)`` states of one pose (``q`` and ``-q`` are the same rotation)."""
+    (xa, qa), (xb, qb) = a, b
+    if any(abs(u - v) > tol for u, v in zip(xa, xb)):
+        return False
+    return (all(abs(u - v) <= tol for u, v in zip(qa, qb))
+            or all(abs(u + v) <= tol for u, v in zip(qa, qb)))
 
 
 def _brief(m: dict) -> str:

@@ -4,9 +4,9 @@
 attention feed's joint samples, points, events and goals, the run's description): its
 :meth:`~HeadPublisher.put` only queues (a lossy :class:`recording.pipe.Pipe`, so a full
 queue drops and counts, never waits). Its own thread encodes each record into the
-recording's messages (:class:`recording.topics.Encoder`: ``/joint_states`` at every state
+recording's messages (:class:`recording.topics.Encoder`: ``joint_states`` at every state
 read, ``/tf`` with it, ``/tf_static`` once, markers at most ten times a second, events,
-goals), serializes them with rosbags and puts them on the session's publishers. So a slow
+goals; the head's topics under the node's namespace, tf's global), serializes them with rosbags and puts them on the session's publishers. So a slow
 or absent ROS side costs the loop one queue put per record.
 """
 
@@ -17,7 +17,18 @@ from typing import Any
 
 from . import wire
 
-__all__ = ["HeadPublisher", "topic_qos"]
+__all__ = ["HeadPublisher", "topic_qos", "topic_name", "GLOBAL"]
+
+
+# tf's topics are global by convention (tf2 listens on /tf and /tf_static whatever the
+# node's namespace); the head's own topics go under the node's namespace.
+GLOBAL = ("/tf", "/tf_static")
+
+
+def topic_name(topic: Any) -> str:
+    """The topic a record table entry is published on, relative to the node's namespace
+    unless it is one of tf's."""
+    return topic.name if topic.name in GLOBAL else topic.name.lstrip("/")
 
 
 def topic_qos(topic: Any) -> wire.QoS:
@@ -40,8 +51,8 @@ class HeadPublisher:
 
         self.ty = ty
         self.encoder = Encoder(ty, geometry, stamper=Stamper(stamp_offset_s))
-        self.publishers = {t.name: session.publisher(node, t.name, t.type, ty.type_hash(t.type),
-                                                     topic_qos(t))
+        self.publishers = {t.name: session.publisher(node, topic_name(t), t.type,
+                                                     ty.type_hash(t.type), topic_qos(t))
                            for t in TOPICS.values()}
         self.sent: Counter[str] = Counter()
         self._pipe = Pipe(self._publish, maxsize=maxsize, name="ros2-publisher")

@@ -3,6 +3,7 @@ rmw_zenoh's, and a plain Zenoh observer that reports what it sees.
 
     python ros_side.py router PORT          listen on tcp/127.0.0.1:PORT until stdin closes
     python ros_side.py observe PORT         report tokens and samples as JSON lines
+    python ros_side.py observe_history PORT samples of transient-local topics, cache included
 
 The observer is a Zenoh peer connected to the router, as an rmw_zenoh session is. It
 prints ``{"ready": true}`` once subscribed, then one line per liveliness token
@@ -55,6 +56,19 @@ def main(argv: list[str]) -> None:
                                                             history=True))
         for domain in range(0, 10):
             keep.append(session.declare_subscriber(f"{domain}/**", on_sample))
+    elif what == "observe_history":
+        # As rmw_zenoh subscribes a transient-local topic: an advanced subscriber that
+        # detects late publishers and queries their cache.
+        import zenoh.ext as ze
+
+        def on_cached(sample: zenoh.Sample) -> None:
+            att = sample.attachment
+            _say(lock, key=str(sample.key_expr), payload=sample.payload.to_bytes().hex(),
+                 attachment=None if att is None else att.to_bytes().hex())
+
+        keep.append(ze.declare_advanced_subscriber(
+            session, "*/tf_static/*/*", on_cached, subscriber_detection=True,
+            history=ze.HistoryConfig(detect_late_publishers=True, max_samples=10)))
     _say(lock, ready=True, zid=str(session.zid()))
     sys.stdin.read()
     for k in keep:
