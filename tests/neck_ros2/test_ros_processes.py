@@ -107,13 +107,14 @@ def _planner(side, port):
 
 
 def _reply(planner, timeout=15.0):
-    n = len([m for m in planner.seen if "reply" in m])
+    """The planner's answer to the command sent last (its replies come in order)."""
+    wanted = sum("reply" in m for m in planner.seen) + 1
+    count = 0
 
-    def nth(m, count=[0]):
-        if "reply" not in m:
-            return False
-        count[0] += 1
-        return count[0] > n
+    def nth(m):
+        nonlocal count
+        count += "reply" in m
+        return "reply" in m and count == wanted
 
     return planner.next(nth, timeout)["reply"]
 
