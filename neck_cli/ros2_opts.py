@@ -2,6 +2,7 @@
 
     --ros2 [--ros2-connect EP]... [--ros2-name NAME] [--ros2-namespace NS]
            [--ros2-allow-remote] [--ros2-config FILE] [--ros2-attachments {current,named}]
+           [--ros2-humble]
 
 :func:`add_ros2_options` adds them; :func:`check_ros2` says what is wrong before anything
 opens (exit 2): a ``--ros2-*`` flag without ``--ros2``, the ``ros2`` extra not installed
@@ -45,6 +46,9 @@ def add_ros2_options(p: argparse.ArgumentParser, *, allow_remote: bool = True) -
                    help="attachment layout: current (rmw_zenoh Jazzy >= 0.2.4, Humble >= "
                         "0.1.2, Kilted, Rolling >= 0.6.0; default) or named (the releases "
                         "before)")
+    g.add_argument("--ros2-humble", action="store_true",
+                   help="write TypeHashNotSupported where the type hash goes, as rmw_zenoh "
+                        "on Humble does")
 
 
 _FLAGS = {"connect": "--ros2-connect", "listen": "--ros2-connect", "node name": "--ros2-name",
@@ -61,7 +65,7 @@ def check_ros2(args: argparse.Namespace) -> str | None:
     given = [flag for flag, value in (
         ("--ros2-connect", args.ros2_connect), ("--ros2-name", args.ros2_name),
         ("--ros2-namespace", args.ros2_namespace), ("--ros2-config", args.ros2_config),
-        ("--ros2-attachments", args.ros2_attachments),
+        ("--ros2-attachments", args.ros2_attachments), ("--ros2-humble", args.ros2_humble),
         ("--ros2-allow-remote", getattr(args, "ros2_allow_remote", False)))
         if value not in (None, False)]
     if not args.ros2:
@@ -95,7 +99,8 @@ def open_ros2(args: argparse.Namespace) -> Any:
 
     return Ros2Node(args.ros2_name or "neck", args.ros2_namespace or "/",
                     connect=args.ros2_connect, allow_remote=_allow_remote(args),
-                    zenoh_config=args.ros2_config, layout=args.ros2_attachments or "current")
+                    zenoh_config=args.ros2_config, layout=args.ros2_attachments or "current",
+                    type_hashes=not args.ros2_humble)
 
 
 def describe(ros: Any) -> str:

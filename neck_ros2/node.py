@@ -31,12 +31,15 @@ class Ros2Node:
     a non-loopback endpoint needs ``allow_remote``; ``zenoh_config`` (a JSON5 file or
     ``{path: value}``) comes first, for authentication and access control; ``layout`` is
     the attachment layout (``"current"``, or ``"named"`` for rmw_zenoh before Jazzy 0.2.4
-    / Humble 0.1.2); ``distro`` the type store the messages are built with."""
+    / Humble 0.1.2); ``type_hashes=False`` puts ``TypeHashNotSupported`` in the keys and
+    tokens, as Humble's rmw_zenoh does; ``distro`` the type store the messages are built
+    with."""
 
     def __init__(self, name: str = "neck", namespace: str = "/", *,
                  connect: Iterable[str] | None = None, domain: int | None = None,
                  allow_remote: bool = False, zenoh_config: Any = None,
-                 layout: str = wire.CURRENT, distro: str | None = None):
+                 layout: str = wire.CURRENT, type_hashes: bool = True,
+                 distro: str | None = None):
         from recording.types import DEFAULT_DISTRO, types
 
         wire.check_node_name(name)
@@ -44,7 +47,8 @@ class Ros2Node:
         self.ty = types(distro or DEFAULT_DISTRO)
         kg_msgs.register(self.ty)
         self.session = Ros2Session(connect=connect, domain=domain, allow_remote=allow_remote,
-                                   zenoh_config=zenoh_config, layout=layout)
+                                   zenoh_config=zenoh_config, layout=layout,
+                                   type_hashes=type_hashes)
         self.node = self.session.node(name, namespace)
         self.head: HeadPublisher | None = None
         self.graph: GraphBridge | None = None

@@ -144,18 +144,20 @@ class TopicPublisher:
 class Ros2Session:
     """A Zenoh session speaking rmw_zenoh (see the module docstring). ``domain`` defaults
     to ``ROS_DOMAIN_ID``; ``layout`` is the attachment layout of every publisher
-    (:data:`neck_ros2.wire.CURRENT` or the older ``NAMED``). Bad options raise
-    :class:`neck_ros2.wire.WireError` here, before anything is opened."""
+    (:data:`neck_ros2.wire.CURRENT` or the older ``NAMED``); ``type_hashes=False``
+    writes ``TypeHashNotSupported`` where the hash goes, as Humble's rmw_zenoh does.
+    Bad options raise :class:`neck_ros2.wire.WireError` here, before anything is opened."""
 
     def __init__(self, *, connect: Iterable[str] | None = None,
                  listen: Iterable[str] | None = None, domain: int | None = None,
                  allow_remote: bool = False, zenoh_config: Any = None,
-                 layout: str = wire.CURRENT, retry_s: float = 1.0):
+                 layout: str = wire.CURRENT, type_hashes: bool = True, retry_s: float = 1.0):
         if layout not in wire.LAYOUTS:
             raise wire.WireError(f"layout is one of {wire.LAYOUTS}, got {layout!r}",
                                  where="layout")
         self.domain = domain_from_env() if domain is None else wire.check_domain(domain)
         self.layout = layout
+        self.type_hashes = bool(type_hashes)
         # Zenoh ids are 1..16 bytes; a leading zero nibble would not survive str(zid).
         self.zid = "8" + secrets.token_hex(16)[1:]
         self.connect = [DEFAULT_ROUTER] if connect is None else list(connect)
@@ -207,6 +209,9 @@ class Ros2Session:
             if self.session is not None:
                 self._declared += declare(self.session)
 
+    def _hash(self, type_hash: str) -> str:
+        return type_hash if self.type_hashes else "TypeHashNotSupported"
+
     def _entity_id(self) -> int:
         with self._lock:
             n, self._next_id = self._next_id, self._next_id + 1
@@ -222,8 +227,8 @@ class Ros2Session:
     def publisher(self, node: wire.NodeId, topic: str, ros_type: str, type_hash: str,
                   qos: wire.QoS | None = None) -> TopicPublisher:
         qos = qos or wire.QoS()
-        ep = wire.Endpoint(node, self._entity_id(), wire.PUBLISHER, topic, ros_type, type_hash,
-                           qos)
+        ep = wire.Endpoint(node, self._entity_id(), wire.PUBLISHER, topic, ros_type,
+                           self._hash(type_hash), qos)
         out = TopicPublisher(ep, self.layout)
 
         def declare(session: Any) -> list[Any]:
@@ -254,7 +259,7 @@ class Ros2Session:
         ``any_hash`` also takes samples whose key carries another type hash (a ROS side
         built from other ``.msg`` files); the payload decides then."""
         ep = wire.Endpoint(node, self._entity_id(), wire.SUBSCRIPTION, topic, ros_type,
-                           type_hash, qos or wire.QoS())
+                           self._hash(type_hash), qos or wire.QoS())
         key = ep.key.rsplit("/", 1)[0] + "/*" if any_hash else ep.key
         token = wire.endpoint_token(ep)
 

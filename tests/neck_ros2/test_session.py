@@ -65,6 +65,14 @@ def test_named_layout_on_request(side, ros_router):
         assert layout == wire.NAMED and att.gid == pub.gid
 
 
+def test_humble_keys_carry_no_type_hash():
+    with Ros2Session(connect=["tcp/127.0.0.1:9"], domain=1, type_hashes=False) as s:
+        pub = s.publisher(s.node("neck"), "/joint_states", "sensor_msgs/msg/JointState", JS)
+        assert pub.endpoint.key == \
+            "1/joint_states/sensor_msgs::msg::dds_::JointState_/TypeHashNotSupported"
+        assert "/TypeHashNotSupported/" in pub.token_key
+
+
 def test_remote_endpoints_need_the_allow_flag():
     for where, kwargs in (("connect", {"connect": ["tcp/192.0.2.1:7447"]}),
                           ("listen", {"listen": ["tcp/0.0.0.0:7448"]})):
