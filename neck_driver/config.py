@@ -33,6 +33,7 @@ The format (schema 1)::
     vfov_deg = 45.0
     fovea = 0.5                 # fraction of the image (the paper: the central half)
 
+    [names]                     # optional: joint and frame names (neck_driver.names)
     [rest]                      # optional; absent means "hold where you are"
     pan = 0.0
     tilt = 0.0
@@ -46,12 +47,13 @@ from __future__ import annotations
 import math
 import os
 import re
-from dataclasses import MISSING, dataclass, field, fields
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 from .control_table import BAUD_CODES, MODEL_BY_NAME
 from .errors import ConfigError
+from .names import Names
 from .profile import PROFILE_MODES, VELOCITY_BASED
 from .units import (
     MAX_TICK,
@@ -230,6 +232,7 @@ class HeadConfig:
     geometry: Geometry = field(default_factory=lambda: DEFAULT_GEOMETRY)
     camera: CameraConfig = field(default_factory=lambda: DEFAULT_CAMERA)
     rest: tuple[float, float] | None = None
+    names: Names = field(default_factory=lambda: Names())
     # The [calibration] record: metadata, so it takes no part in comparisons or hashing.
     calibration: dict | None = field(default=None, compare=False)
 
@@ -267,7 +270,7 @@ class HeadConfig:
         if not isinstance(d, dict):
             raise ConfigError("a head configuration is a table of tables", key=None)
         _refuse_unknown(d, {"schema", "pan", "tilt", "bus", "geometry", "camera", "rest",
-                            "calibration"}, "")
+                            "names", "calibration"}, "")
         if "schema" not in d:
             raise ConfigError(f"missing schema (this version reads schema {SCHEMA_VERSION})",
                               key="schema")
@@ -290,6 +293,7 @@ class HeadConfig:
                                       f"leave [rest] out to hold position)", key=f"rest.{name}")
             rest = (r["pan"], r["tilt"])
         return cls(d["schema"], joints["pan"], joints["tilt"], bus, geometry, camera, rest,
+                   _prefixed("names", _build, Names, _table(d, "names", False), "names"),
                    d.get("calibration"))
 
     def to_dict(self) -> dict:
@@ -302,6 +306,7 @@ class HeadConfig:
         out["camera"] = {f.name: getattr(self.camera, f.name) for f in fields(self.camera)}
         if self.rest is not None:
             out["rest"] = {"pan": self.rest[0], "tilt": self.rest[1]}
+        out.update({"names": asdict(self.names)} if self.names != Names() else {})
         if self.calibration:
             out["calibration"] = self.calibration
         return out
@@ -375,9 +380,7 @@ def save_config(cfg: HeadConfig, path: str | os.PathLike) -> None:
     atomic_write_text(path, dumps_config(cfg))
 
 
-# ---------------------------------------------------------------------------------------
 # The demo head: the paper's TIAGo-like neck on two XL430-W250 at 1 Mbps.
-
 # Pan axis 0.18 m ahead of the robot origin at 1.1 m height; tilt axis 0.05 m above the
 # pan axis; camera 0.05 m ahead of and 0.05 m above the tilt axis.
 DEFAULT_GEOMETRY: Geometry = Geometry((0.18, 0.0, 1.1), (0.0, 0.0, 0.05), (0.05, 0.0, 0.05))
