@@ -22,7 +22,7 @@ from typing import Any
 from neck_driver.errors import NeckError
 
 from .clients import make_clients
-from .faults import AdapterLost, AlertStop, FaultPolicy, FaultStop, ServoLost
+from .faults import AdapterLost, AlertStop, FaultPolicy, FaultStop, ServoLost, graph_health_hook
 from .kinematics import HeadModel
 from .metrics import Metrics
 from .policies import Policy, make_policy, policy_names
@@ -196,6 +196,13 @@ class AttentionSystem:
         return run is not None and run.started and not run.done.is_set()
 
     @property
+    def times(self) -> tuple[float | None, float | None]:
+        """The last run's start and end on the clock (``None`` until known): the metrics'
+        interval, which a recording keeps to replay them."""
+        run = self._run
+        return (None, None) if run is None else (run.t0, run.t_end)
+
+    @property
     def error(self) -> BaseException | None:
         """What ended the last run, if it was not a clean stop (a FaultStop, or a bug)."""
         return self._run.error if self._run is not None else None
@@ -264,6 +271,9 @@ class AttentionSystem:
             run.metrics.start(run.t0)
             if self.scenario is not None:
                 server.tick_hooks.append(self.scenario.tick_hook(self.graph, run.t0))
+            health = graph_health_hook(self.graph)
+            if health is not None:     # a replica that stopped merging ends the run
+                server.tick_hooks.append(health)
             server.tick_hooks.extend(self.hooks)
             run.clients = make_clients(self.graph, server, clock=self.clock,
                                        points=self.client_points, types=self.client_types,

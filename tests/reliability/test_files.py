@@ -21,19 +21,24 @@ import math
 import os
 import random
 import signal
+import sys
 import time
 from pathlib import Path
 
 import pytest
 import strategies as sts
 import tomli_w
-import tomllib
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from attention.trials.scenario_file import ScenarioError, bundled_scenarios, load_scenario
 from neck_driver.config import HeadConfig, default_config, dumps_config, load_config, save_config
 from neck_driver.errors import ConfigError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10: the backport (a dependency there)
+    import tomli as tomllib
 
 HYP = dict(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                  HealthCheck.too_slow])
@@ -332,9 +337,14 @@ def test_a_writer_killed_at_any_moment_leaves_the_old_or_the_new_file(tmp_path, 
     rng = random.Random(writer)
     seen = set()
     kill = 0
-    # Under load the kills can keep landing on one version; keep going until both were seen.
+    # Under load the child writes slower than the parent measured, and the kills can keep
+    # landing before its first write ends: keep going until both versions were seen, giving
+    # the child twice as long after every 25 kills that saw only one.
+    scale = 1.0
     while kill < 25 or (seen != {0, 1} and kill < 400):
         kill += 1
+        if kill % 25 == 0 and seen != {0, 1}:
+            scale = min(scale * 2.0, 64.0)
         r, w = os.pipe()
         pid = os.fork()
         if pid == 0:  # the child: write until killed
@@ -346,7 +356,7 @@ def test_a_writer_killed_at_any_moment_leaves_the_old_or_the_new_file(tmp_path, 
         os.close(w)
         try:
             assert os.read(r, 1) == b"r"
-            time.sleep(rng.uniform(0.0, 2.0 * pair))
+            time.sleep(rng.uniform(0.0, 2.0 * pair * scale))
             os.kill(pid, signal.SIGKILL)
             _, status = os.waitpid(pid, 0)
             assert os.WIFSIGNALED(status), "the writer died by itself"
