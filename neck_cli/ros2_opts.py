@@ -8,7 +8,9 @@
 opens (exit 2): a ``--ros2-*`` flag without ``--ros2``, the ``ros2`` extra not installed
 (naming it), a bad node name or namespace, a non-loopback endpoint without
 ``--ros2-allow-remote`` (``neck kg serve`` has one ``--allow-remote`` for both), a bad
-``ROS_DOMAIN_ID``. :func:`open_ros2` makes the :class:`neck_ros2.Ros2Node`.
+``ROS_DOMAIN_ID``. :func:`open_ros2` makes the :class:`neck_ros2.Ros2Node`;
+:func:`head_on_ros2` adds a run's head to it, :func:`close_ros2` closes it and says what
+went out.
 """
 
 from __future__ import annotations
@@ -108,3 +110,50 @@ def describe(ros: Any) -> str:
     n = ros.node
     where = ", ".join(ros.session.connect)
     return (f"ROS 2 node {n.namespace.rstrip('/')}/{n.name} on domain {n.domain} via {where}")
+
+
+def head_on_ros2(ros: Any, config: Any, graph: Any, robot: str,
+                 stamp_offset_s: float) -> tuple[Any, Any]:
+    """Publish a run's head on ``ros`` and share its graph: the attention listener and the
+    tick hook (the scene's boxes for the markers) the run adds."""
+    from recording.attention_feed import SceneWatch
+
+    listener = ros.attention_listener(config, stamp_offset_s=stamp_offset_s)
+    ros.bridge_graph(graph)
+    return listener, SceneWatch(graph, robot, ros.head.put)
+
+
+def close_ros2(ros: Any, command: str) -> tuple[dict[str, Any], bool]:
+    """Close ``ros`` (what is queued goes out first); its stats, and False if the graph
+    bridge had stopped. Says on stderr what was sent and what was lost."""
+    import sys
+
+    failed = None
+    try:
+        ros.check_health()
+    except RuntimeError as exc:
+        failed = exc
+    stats = ros.close()
+
+    def say(text: str) -> None:
+        print(f"neck {command}: {text}", file=sys.stderr, flush=True)
+
+    if failed is not None:
+        say(f"ROS 2: {failed}")
+    topics = stats.get("topics")
+    graph = stats.get("graph", {})
+    parts = []
+    if topics is not None:
+        parts.append(f"{sum(topics['sent'].values())} messages on {len(topics['sent'])} topics")
+        if topics["dropped"]:
+            parts.append(f"{sum(topics['dropped'].values())} records dropped by the queue")
+        if topics["error"]:
+            say(f"ROS 2: the publisher stopped: {topics['error']}")
+    if graph:
+        parts.append(f"graph: {graph.get('sent', 0)} updates sent, {graph.get('applied', 0)} "
+                     f"applied, {graph.get('rejected', 0) + graph.get('dropped', 0)} "
+                     "refused")
+    if not stats["connected"]:
+        parts.append("the router was never reached")
+    say("ROS 2: " + "; ".join(parts or ["closed"]))
+    return stats, failed is None and not (topics and topics["error"])

@@ -2,6 +2,7 @@
 
     neck run SCENARIO --port URL [--config FILE] [--policy NAME] [--duration S] [--json]
              [--record PATH] [--view [MODE]]
+             [--ros2 [--ros2-connect EP]... [--ros2-name NAME] [--ros2-namespace NS] ...]
              [--kg-name NAME [--kg-listen EP]... [--kg-connect EP]... [--kg-scouting]
                              [--kg-allow-remote] [--kg-config FILE]]
 
@@ -9,6 +10,8 @@ Ctrl-C, SIGTERM or SIGHUP stop it at its next tick and bring the head to rest, t
 exits 128 + the signal; bad input is exit 2 before anything moves (``docs/design.md``,
 Command line: neck run). ``--record`` and ``--view`` record the run and show it live
 (:mod:`neck_cli.capture`); they never slow the loop, and a recording is closed on every path.
+``--ros2`` makes the head a ROS 2 node on rmw_zenoh (:mod:`neck_cli.ros2_opts`): its topics
+off the loop's thread, the graph shared on ``graph_update``.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import math
 import shutil
 import sys
 import threading
+import time
 
 from neck_cli.common import scenario_arg
 from neck_cli.exits import EXIT_FAIL, EXIT_OK, EXIT_USAGE, guard
@@ -53,6 +57,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from neck_cli.capture import add_capture_options
 
     add_capture_options(p, view=True)
+    from neck_cli.ros2_opts import add_ros2_options
+
+    add_ros2_options(p)
     kg = p.add_argument_group(
         "shared graph (Zenoh)",
         "run on a replicated graph that planners in other processes write "
@@ -181,7 +188,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     from neck_cli.capture import check_capture
 
-    problem = check_capture(args)
+    from neck_cli.ros2_opts import check_ros2
+
+    problem = check_capture(args) or check_ros2(args)
     if problem:
         _err(problem)
         return EXIT_USAGE
@@ -292,7 +301,7 @@ def _run(args, scenario, cfg, neck, duration: float, graph, kg_info) -> int:
 
     console = _Console(sys.stderr)
     handler = _LogHandler(console)
-    loggers = [logging.getLogger(name) for name in ("attention", "kg")]
+    loggers = [logging.getLogger(name) for name in ("attention", "kg", "neck_ros2")]
     for lg in loggers:
         lg.addHandler(handler)
         if lg.getEffectiveLevel() > logging.WARNING:
@@ -327,14 +336,41 @@ def _attend(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
             caught: list[int], capture) -> int:
     from attention.kinematics import HeadModel
     from attention.policies import make_policy
-    from attention.system import AttentionSystem
-    from neck_cli.attention_cmds import end_data, summary_reporters
 
     policy = make_policy(args.policy)    # an object: END keeps a planning policy's plan
     listeners, hooks = [], []
     if capture is not None:
         listeners.append(capture.attention_feed(HeadModel.from_config(cfg)))
         hooks.append(capture.scene_watch(graph, scenario.robot))
+    ros = _ros2(args, cfg, neck, graph, scenario.robot, listeners, hooks)
+    try:
+        return _attend_on(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
+                          caught, capture, policy, listeners, hooks, ros)
+    finally:
+        if ros is not None and not ros.closed:    # _attend_on closes it on its way out
+            from neck_cli.ros2_opts import close_ros2
+
+            close_ros2(ros, "run")
+
+
+def _ros2(args, cfg, neck, graph, robot: str, listeners: list, hooks: list):
+    """The ROS 2 node ``--ros2`` asks for, its listener and hook added; or None."""
+    if not args.ros2:
+        return None
+    from neck_cli.ros2_opts import describe, head_on_ros2, open_ros2
+
+    ros = open_ros2(args)
+    listener, hook = head_on_ros2(ros, cfg, graph, robot, time.time() - neck.clock.now())
+    listeners.append(listener)
+    hooks.append(hook)
+    _err(describe(ros))
+    return ros
+
+
+def _attend_on(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
+               caught: list[int], capture, policy, listeners, hooks, ros) -> int:
+    from attention.system import AttentionSystem
+    from neck_cli.attention_cmds import end_data, summary_reporters
 
     # The scenario's own content defines the bound, on a shared graph too.
     system = AttentionSystem(graph, neck, cfg, policy, neck.clock, scenario=scenario,
@@ -358,6 +394,12 @@ def _attend(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
     assert summary is not None  # the run started above
     if kg_info is not None:
         summary = {**summary, "kg": {**kg_info, "peers": graph.peers()}}
+    ros_ok = True
+    if ros is not None:      # closed before the summary: what was queued went out
+        from neck_cli.ros2_opts import close_ros2
+
+        stats, ros_ok = close_ros2(ros, "run")
+        summary = {**summary, "ros2": stats}
     if args.json:
         print(json.dumps(summary), flush=True)
     else:
@@ -368,7 +410,7 @@ def _attend(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
         code = capture.finish(t_end if t_end is not None else neck.clock.now(),
                               end_data(t0, t_end, summary, policy), wait_view=False)
     # The error itself went to stderr as it happened (the log) and is in the summary.
-    if system.error is not None:
+    if system.error is not None or not ros_ok:
         return EXIT_FAIL
     if caught:
         _err(f"interrupted by {reason}: the head was brought to rest")

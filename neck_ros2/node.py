@@ -22,7 +22,21 @@ from .bridge import GraphBridge
 from .publisher import HeadPublisher
 from .session import Ros2Session
 
-__all__ = ["Ros2Node"]
+__all__ = ["Ros2Node", "named_geometry"]
+
+
+def named_geometry(config: Any) -> tuple[Any, dict[str, str]]:
+    """The recording's head geometry of a head config with the frames its ``[names]``
+    give, and the joints' names (``pan``/``tilt`` -> theirs)."""
+    from dataclasses import replace
+
+    from recording.attention_feed import head_geometry
+
+    n = config.names
+    geometry = replace(head_geometry(config), robot_frame=n.robot_frame, pan_frame=n.pan_frame,
+                       tilt_frame=n.tilt_frame, camera_frame=n.camera_frame,
+                       optical_frame=n.optical_frame)
+    return geometry, {"pan": n.pan_joint, "tilt": n.tilt_joint}
 
 
 class Ros2Node:
@@ -52,22 +66,23 @@ class Ros2Node:
         self.node = self.session.node(name, namespace)
         self.head: HeadPublisher | None = None
         self.graph: GraphBridge | None = None
+        self.closed = False
 
     def publish_head(self, geometry: Any, *, stamp_offset_s: float | None = None) -> HeadPublisher:
         """Publish the head's records (see :mod:`neck_ros2.publisher`); its ``put`` is the
-        sink a run feeds. ``geometry``: a :class:`recording.records.HeadGeometry` or a
-        head config; ``stamp_offset_s``: wall time minus the run's clock (default: the
-        monotonic clock's offset, right for a real run)."""
+        sink a run feeds. ``geometry``: a :class:`recording.records.HeadGeometry`, or a
+        head config (its ``[names]`` name the joints and frames); ``stamp_offset_s``: wall
+        time minus the run's clock (default: the monotonic clock's offset, right for a
+        real run)."""
         if self.head is not None:
             raise RuntimeError("this node already publishes a head")
+        joints = None
         if not hasattr(geometry, "robot_frame"):
-            from recording.attention_feed import head_geometry
-
-            geometry = head_geometry(geometry)
+            geometry, joints = named_geometry(geometry)
         if stamp_offset_s is None:
             stamp_offset_s = time.time() - time.monotonic()
         self.head = HeadPublisher(self.session, self.node, self.ty, geometry,
-                                  stamp_offset_s=stamp_offset_s)
+                                  joint_names=joints, stamp_offset_s=stamp_offset_s)
         return self.head
 
     def attention_listener(self, config: Any, *, stamp_offset_s: float | None = None) -> Any:
@@ -99,7 +114,11 @@ class Ros2Node:
                 **({"graph": self.graph.counts} if self.graph else {})}
 
     def close(self) -> dict[str, Any]:
-        """Publish what is queued, stop, leave the ROS graph; returns :attr:`stats`."""
+        """Publish what is queued, stop, leave the ROS graph; returns :attr:`stats`. A
+        second call only returns them."""
+        if self.closed:
+            return self.stats
+        self.closed = True
         if self.head is not None:
             self.head.close()
         if self.graph is not None:

@@ -42,15 +42,19 @@ def topic_qos(topic: Any) -> wire.QoS:
 class HeadPublisher:
     """Publishes the records ``put`` to it on ``session`` as ``node`` (see the module
     docstring). ``geometry`` (:class:`recording.records.HeadGeometry`) names the frames;
-    ``stamp_offset_s`` maps the run's clock to wall time (0 for simulated time)."""
+    ``joint_names`` what ``joint_states`` calls the records' ``pan`` and ``tilt`` (the
+    head file's ``[names]``); ``stamp_offset_s`` maps the run's clock to wall time (0 for
+    simulated time)."""
 
     def __init__(self, session: Any, node: wire.NodeId, ty: Any, geometry: Any, *,
-                 stamp_offset_s: float = 0.0, maxsize: int = 4096):
+                 joint_names: dict[str, str] | None = None, stamp_offset_s: float = 0.0,
+                 maxsize: int = 4096):
         from recording.pipe import Pipe
         from recording.topics import TOPICS, Encoder, Stamper
 
         self.ty = ty
         self.encoder = Encoder(ty, geometry, stamper=Stamper(stamp_offset_s))
+        self._rename = {k: v for k, v in (joint_names or {}).items() if k != v}
         self.publishers = {t.name: session.publisher(node, topic_name(t), t.type,
                                                      ty.type_hash(t.type), topic_qos(t))
                            for t in TOPICS.values()}
@@ -64,6 +68,8 @@ class HeadPublisher:
     def _publish(self, record: Any) -> None:
         serialize = self.ty.serialize
         for topic, _, msg in self.encoder.encode(record):
+            if self._rename and topic.name == "/joint_states":
+                msg.name = [self._rename.get(n, n) for n in msg.name]
             if self.publishers[topic.name].put(serialize(msg)):
                 self.sent[topic.name] += 1
 
