@@ -2,11 +2,14 @@
 
     neck kg serve [SCENARIO] [--name NAME] [--listen EP]... [--connect EP]... [--scouting]
                   [--zenoh-config FILE] [--allow-remote]
+                  [--ros2 [--ros2-connect EP]... [--ros2-name NAME] [--ros2-namespace NS] ...]
     neck kg dump --connect ENDPOINT [--json] [--name NAME] [--timeout S] [--zenoh-config FILE]
 
 ``serve`` prints the endpoint peers connect to alone on stdout's first line; a network
 failure is exit 1, bad input exit 2 before anything is published (``docs/design.md``,
-Command line: neck kg serve and neck kg dump).
+Command line: neck kg serve and neck kg dump). ``serve --ros2`` also shares the replica
+with ROS 2 on ros2_knowledge_graph's ``graph_update`` (:mod:`neck_cli.ros2_opts`; its
+``--allow-remote`` covers ``--ros2-connect`` too).
 """
 
 from __future__ import annotations
@@ -59,7 +62,11 @@ def register(subparsers) -> None:
                        help="Zenoh endpoint of a peer (repeatable)")
     serve.add_argument("--scouting", action="store_true", help="enable Zenoh multicast scouting")
     serve.add_argument("--allow-remote", action="store_true",
-                       help="permit listening on non-loopback interfaces (restrict writers first)")
+                       help="permit listening on non-loopback interfaces, and a non-loopback "
+                            "--ros2-connect (restrict writers first)")
+    from neck_cli.ros2_opts import add_ros2_options
+
+    add_ros2_options(serve, allow_remote=False)
     serve.set_defaults(func=run_serve, _parser=serve)
 
     dump = sub.add_parser("dump", help="print the graph a peer holds",
@@ -133,7 +140,12 @@ def _open(args, **kwargs):
 
 
 def run_serve(args) -> int:
+    from neck_cli.ros2_opts import check_ros2
+
     try:
+        problem = check_ros2(args)
+        if problem:
+            raise _Usage(problem)
         seed = _seed(args.scenario) if args.scenario else None
         if args.listen is not None and not [e for e in args.listen if e]:
             raise _Usage("--listen needs an endpoint (serve must listen somewhere)")
@@ -151,6 +163,7 @@ def run_serve(args) -> int:
               file=sys.stderr)
         return EXIT_FAIL
     stop = threading.Event()
+    ros = None
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         if seed is not None:
@@ -167,6 +180,12 @@ def run_serve(args) -> int:
         print(f"serving graph {args.name!r} (replica {graph.replica_id}, {len(graph.nodes())} nodes, "
               f"{len(graph.edges())} edges) on {', '.join(graph.endpoints)}; Ctrl-C or SIGTERM stops",
               file=sys.stderr, flush=True)
+        if args.ros2:
+            from neck_cli.ros2_opts import describe, open_ros2
+
+            ros = open_ros2(args)
+            ros.bridge_graph(graph)
+            print(f"neck kg serve: {describe(ros)}", file=sys.stderr, flush=True)
         from kg.replicated import ReplicaFailed
 
         while not stop.wait(1.0):
@@ -175,7 +194,13 @@ def run_serve(args) -> int:
             except ReplicaFailed as exc:
                 print(f"neck kg serve: {exc}", file=sys.stderr)
                 return EXIT_FAIL
+            if ros is not None and ros.graph.error is not None:
+                return EXIT_FAIL      # close_ros2 below says why
     finally:
+        if ros is not None:
+            from neck_cli.ros2_opts import close_ros2
+
+            close_ros2(ros, "kg serve")
         graph.close()
         for sig, handler in previous.items():
             signal.signal(sig, handler)

@@ -161,7 +161,7 @@ def test_neck_run_ros2_publishes_the_head_and_follows_a_ros_planner(side, ros_ro
     assert ros["node"] == "head" and ros["connected"] is True
     assert ros["topics"]["sent"]["/joint_states"] > 10
     assert ros["graph"]["applied"] >= 4 and ros["graph"]["rejected"] == 0
-    assert summary["points"] >= 1 and summary["attended"] >= 2
+    assert summary["points"] == 1      # one want_see target at a time
     # The node left the graph.
     assert observer.next(lambda m: m.get("token") == node["token"] and not m["alive"], 15)
 
@@ -197,3 +197,31 @@ def test_neck_kg_serve_ros2_shares_the_graph_both_ways(side, ros_router, tmp_pat
     finally:
         code, _, err = _stop(proc)
     assert code == 0, err
+
+
+@pytest.mark.parametrize("argv", [
+    ("run", "exp1", "--port", "fake://ros2-bad", "--ros2", "--ros2-connect",
+     "tcp/192.0.2.7:7447"),
+    ("run", "exp1", "--port", "fake://ros2-bad", "--ros2-name", "head"),
+    ("run", "exp1", "--port", "fake://ros2-bad", "--ros2", "--ros2-namespace", "/ro bot"),
+    ("kg", "serve", "--ros2", "--ros2-connect", "tcp/192.0.2.7:7447"),
+    ("kg", "serve", "--ros2-humble"),
+])
+def test_bad_ros2_flags_exit_2_before_anything_runs(argv, capsys):
+    from neck_cli.main import main
+
+    try:
+        code = main(list(argv))
+    except SystemExit as exc:      # argparse's error(), as neck kg serve reports usage
+        code = exc.code
+    assert code == 2
+    assert capsys.readouterr().out == ""     # no summary, no endpoint: nothing ran
+
+
+def test_a_remote_router_passes_the_checks_with_the_allow_flag():
+    """--ros2-allow-remote lets a non-loopback endpoint through the checks (it is never
+    dialled here: the run is over before the session could open)."""
+    from neck_cli.main import main
+
+    assert main(["run", "exp1", "--port", "fake://ros2-remote", "--duration", "0.3", "--json",
+                 "--ros2", "--ros2-allow-remote", "--ros2-connect", "tcp/192.0.2.7:7447"]) == 0
