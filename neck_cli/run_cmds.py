@@ -187,7 +187,6 @@ def cmd_run(args: argparse.Namespace) -> int:
         _err("--port URL is required (or set NECK_PORT)")
         return EXIT_USAGE
     from neck_cli.capture import check_capture
-
     from neck_cli.ros2_opts import check_ros2
 
     problem = check_capture(args) or check_ros2(args)

@@ -88,9 +88,8 @@ class Ros2Node:
     def attention_listener(self, config: Any, *, stamp_offset_s: float | None = None) -> Any:
         """A listener for :class:`attention.AttentionSystem` (``listeners=[...]``) that
         publishes what the attention server does, from a head config."""
-        from recording.attention_feed import AttentionFeed
-
         from attention.kinematics import HeadModel
+        from recording.attention_feed import AttentionFeed
 
         head = self.publish_head(config, stamp_offset_s=stamp_offset_s)
         return AttentionFeed([head.put], HeadModel.from_config(config).in_fovea)

@@ -18,12 +18,12 @@ import pytest
 
 pytest.importorskip("recording.types")
 idl = pytest.importorskip("idl")
+from conftest import ROOT, free_port  # noqa: E402
+
 from neck_driver.config import default_config, save_config  # noqa: E402
 from neck_driver.names import Names  # noqa: E402
 from neck_ros2 import kg_msgs as km  # noqa: E402
 from neck_ros2 import wire  # noqa: E402
-
-from conftest import ROOT, free_port  # noqa: E402
 
 SCENE = """schema = 1
 duration = 60.0
