@@ -289,6 +289,35 @@ def _until_interrupted(argv: list[str], cwd: Path, env: dict[str, str], ready: b
     return proc.returncode
 
 
+def run_ros2_section(shell, block: Block) -> None:
+    """The ROS 2 section: its commands with a plain Zenoh router standing in for the ROS
+    machine's (at the substituted address), then its embedding example on that router."""
+    pytest.importorskip("rosbags")
+    pytest.importorskip("zenoh")
+    import json
+
+    sh = shell(emulator=False)
+    router = subprocess.Popen(
+        [sys.executable, str(ROOT / "tests/neck_ros2/ros_side.py"), "router", sh.subs["7447"]],
+        cwd=ROOT, env=ENV, text=True, stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    try:
+        assert router.stdout is not None
+        assert "ready" in json.loads(router.stdout.readline())
+        for command in commands(block.text):
+            sh.run(command)
+        (python,) = [b for b in section("## ROS 2: the head on a ROS 2 graph")
+                     if b.lang == "python"]
+        sent, _ = sh.python(python.text).split(" ", 1)
+        assert int(sent) > 10      # the router was reached: 3 s of state reads went out
+        sh.close()
+    finally:
+        router.communicate(timeout=20)     # its stdin closed: it leaves
+
+
+def part_of_the_ros2_section(shell, block: Block) -> None:
+    """Run with the section's shell block (it needs the router that block starts)."""
+
+
 def part_of_the_recording_section(shell, block: Block) -> None:
     """Run with the section's shell block (it reads the file that block records)."""
 
@@ -312,6 +341,8 @@ BLOCKS = {
     "neck run SCENARIO --port URL": run_shell_block,
     "neck emulate &": run_shell_block,
     "neck kg serve --listen": run_zenoh_section,
+    "neck run exp1 --port fake://demo --duration 5 --ros2": run_ros2_section,
+    "import time\n\nfrom attention import AttentionSystem": part_of_the_ros2_section,
     "import time": part_of_the_zenoh_section,
     "import json": part_of_the_zenoh_section,
     "neck run exp1 --port /dev/ttyUSB0 --kg-name neck": part_of_the_zenoh_section,

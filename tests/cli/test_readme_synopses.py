@@ -33,5 +33,5 @@ def synopsis(command: str) -> str:
 def test_the_readme_synopsis_lists_every_option(names):
     parser = subparser(*names)
     flags = {s for a in parser._actions for s in a.option_strings if s.startswith("--")} - {"--help"}
-    shown = set(re.findall(r"--[a-z][a-z-]*", synopsis("neck " + " ".join(names))))
+    shown = set(re.findall(r"--[a-z][a-z0-9-]*", synopsis("neck " + " ".join(names))))
     assert flags <= shown, f"missing from the README: {sorted(flags - shown)}"
