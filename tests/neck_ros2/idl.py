@@ -31,7 +31,9 @@ def _field_type(store: Any, kind: Any, detail: Any) -> Any:
         return idl_class(store, detail)
     (sub_kind, sub), length = detail
     inner = _field_type(store, sub_kind, sub)
-    return t.array[inner, length] if kind == Nodetype.ARRAY else t.sequence[inner]
+    array: Any = t.array        # generic at run time; typed as plain classes
+    sequence: Any = t.sequence
+    return array[inner, length] if kind == Nodetype.ARRAY else sequence[inner]
 
 
 def idl_class(store: Any, typename: str) -> Any:

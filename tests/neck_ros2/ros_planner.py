@@ -26,6 +26,7 @@ import threading
 import time
 from pathlib import Path
 from types import SimpleNamespace
+from typing import Any
 
 import zenoh
 import zenoh.ext as ze
@@ -65,7 +66,7 @@ class Planner:
                                wire.QoS(depth=100))
         self.gid = wire.gid(wire.endpoint_token(pub_ep))
         self.seq = 0
-        self.keep = [self.session.liveliness().declare_token(t) for t in
+        self.keep: list[Any] = [self.session.liveliness().declare_token(t) for t in
                      (wire.node_token(node), wire.endpoint_token(pub_ep),
                       wire.endpoint_token(sub_ep))]
         self.pub = self.session.declare_publisher(pub_ep.key)

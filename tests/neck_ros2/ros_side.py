@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import sys
 import threading
+from typing import Any
 
 import zenoh
 
@@ -42,7 +43,7 @@ def main(argv: list[str]) -> None:
     what, port = argv[0], int(argv[1])
     lock = threading.Lock()
     session = zenoh.open(_config("router" if what == "router" else "peer", port))
-    keep = []
+    keep: list[Any] = []
     if what == "observe":
         def on_token(sample: zenoh.Sample) -> None:
             _say(lock, token=str(sample.key_expr), alive=sample.kind == zenoh.SampleKind.PUT)

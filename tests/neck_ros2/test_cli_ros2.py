@@ -10,20 +10,29 @@ import dataclasses
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
 pytest.importorskip("recording.types")
 idl = pytest.importorskip("idl")
-from conftest import ROOT, free_port  # noqa: E402
-
 from neck_driver.config import default_config, save_config  # noqa: E402
 from neck_driver.names import Names  # noqa: E402
 from neck_ros2 import kg_msgs as km  # noqa: E402
 from neck_ros2 import wire  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
 
 SCENE = """schema = 1
 duration = 60.0
