@@ -154,6 +154,7 @@ def close_ros2(ros: Any, command: str) -> tuple[dict[str, Any], bool]:
                      f"applied, {graph.get('rejected', 0) + graph.get('dropped', 0)} "
                      "refused")
     if not stats["connected"]:
-        parts.append("the router was never reached")
+        parts = [f"the router at {', '.join(ros.session.connect)} was never reached: "
+                 "nothing went out"]
     say("ROS 2: " + "; ".join(parts or ["closed"]))
     return stats, failed is None and not (topics and topics["error"])

@@ -1,6 +1,6 @@
 """The embedding API: the head (and its graph) as one ROS 2 node.
 
-    from neck_ros2 import Ros2Node
+    from neck_ros2.node import Ros2Node
     with Ros2Node("neck", connect=["tcp/127.0.0.1:7447"]) as ros:
         listener = ros.attention_listener(config)       # AttentionSystem(listeners=[...])
         ros.bridge_graph(graph)                         # graph_update, both ways
