@@ -3,9 +3,10 @@
 A real-time run of the attention system (``AttentionSystem``, what ``neck run`` runs) on an
 emulated head whose servos answer on the wall clock (``FakeBus`` on ``RealClock``), for
 ``--duration`` seconds each: without ROS 2 (``bare``); with ``--ros2`` as ``neck run``
-wires it (``Ros2Node``: the head's topics from the attention feed and the graph on
-``graph_update``) connected to a Zenoh router in another process, with an observer in a
-third process subscribed to every topic (``ros2``); and with ``--ros2`` pointed at a
+wires it (``neck_cli.ros2_opts.head_on_ros2`` on a ``Ros2Node``: the head's topics from
+the attention feed and the scene watch, the graph on ``graph_update``) connected to a
+Zenoh router in another process, with an observer in a third process subscribed to every
+topic (``ros2``); and with ``--ros2`` pointed at a
 router that is not there (``ros2-absent``: the ROS side never answers). For each: the
 loop's state reads per second, cycles per second, the intervals between reads (median,
 99th percentile, max, ms), messages sent, records dropped, samples the observer received.
@@ -115,16 +116,21 @@ def one(scenario: Any, mode: str, duration: float, n: int) -> dict[str, Any]:
         graph = scenario.build_graph()
         reads = Reads()
         listeners: list[Any] = [reads]
+        hooks: list[Any] = []
         if mode != "bare":
+            from neck_cli.ros2_opts import head_on_ros2
             from neck_ros2.node import Ros2Node
 
             ros = Ros2Node("neck", connect=[f"tcp/127.0.0.1:{port}"])
             if mode == "ros2":
                 ros.session.wait_open(10.0)
-            listeners.append(ros.attention_listener(cfg, stamp_offset_s=time.time() - clock.now()))
-            ros.bridge_graph(graph)
+            # As neck run --ros2 wires it: the attention feed, the scene watch, the graph.
+            listener, hook = head_on_ros2(ros, cfg, graph, scenario.robot,
+                                          time.time() - clock.now())
+            listeners.append(listener)
+            hooks.append(hook)
         system = AttentionSystem(graph, neck, cfg, "paper", clock, scenario=scenario,
-                                 listeners=listeners, reporters=())
+                                 listeners=listeners, hooks=hooks, reporters=())
         wall0 = time.perf_counter()
         summary = system.run(duration)
         wall = time.perf_counter() - wall0
