@@ -113,14 +113,18 @@ def describe(ros: Any) -> str:
 
 
 def head_on_ros2(ros: Any, config: Any, graph: Any, robot: str,
-                 stamp_offset_s: float) -> tuple[Any, Any]:
+                 stamp_offset_s: float) -> tuple[Any, list[Any]]:
     """Publish a run's head on ``ros`` and share its graph: the attention listener and the
-    tick hook (the scene's boxes for the markers) the run adds."""
+    tick hooks (the scene's boxes for the markers, the graph's frames on ``/tf``) the run
+    adds."""
+    from neck_ros2.graph_tf import GraphFrames
     from recording.attention_feed import SceneWatch
 
     listener = ros.attention_listener(config, stamp_offset_s=stamp_offset_s)
     ros.bridge_graph(graph)
-    return listener, SceneWatch(graph, robot, ros.head.put)
+    head = ros.head
+    return listener, [SceneWatch(graph, robot, head.put),
+                      GraphFrames(graph, head.encoder.geometry, head.put)]
 
 
 def close_ros2(ros: Any, command: str) -> tuple[dict[str, Any], bool]:

@@ -359,9 +359,9 @@ def _ros2(args, cfg, neck, graph, robot: str, listeners: list, hooks: list):
     from neck_cli.ros2_opts import describe, head_on_ros2, open_ros2
 
     ros = open_ros2(args)
-    listener, hook = head_on_ros2(ros, cfg, graph, robot, time.time() - neck.clock.now())
+    listener, more = head_on_ros2(ros, cfg, graph, robot, time.time() - neck.clock.now())
     listeners.append(listener)
-    hooks.append(hook)
+    hooks.extend(more)
     _err(describe(ros))
     return ros
 

@@ -4,9 +4,9 @@ A real-time run of the attention system (``AttentionSystem``, what ``neck run`` 
 emulated head whose servos answer on the wall clock (``FakeBus`` on ``RealClock``), for
 ``--duration`` seconds each: without ROS 2 (``bare``); with ``--ros2`` as ``neck run``
 wires it (``neck_cli.ros2_opts.head_on_ros2`` on a ``Ros2Node``: the head's topics from
-the attention feed and the scene watch, the graph on ``graph_update``) connected to a
-Zenoh router in another process, with an observer in a third process subscribed to every
-topic (``ros2``); and with ``--ros2`` pointed at a
+the attention feed, the scene watch and the graph's frames, the graph on
+``graph_update``) connected to a Zenoh router in another process, with an observer in a
+third process subscribed to every topic (``ros2``); and with ``--ros2`` pointed at a
 router that is not there (``ros2-absent``: the ROS side never answers). For each: the
 loop's state reads per second, cycles per second, the intervals between reads (median,
 99th percentile, max, ms), messages sent, records dropped, samples the observer received.
@@ -124,11 +124,11 @@ def one(scenario: Any, mode: str, duration: float, n: int) -> dict[str, Any]:
             ros = Ros2Node("neck", connect=[f"tcp/127.0.0.1:{port}"])
             if mode == "ros2":
                 ros.session.wait_open(10.0)
-            # As neck run --ros2 wires it: the attention feed, the scene watch, the graph.
-            listener, hook = head_on_ros2(ros, cfg, graph, scenario.robot,
+            # As neck run --ros2 wires it.
+            listener, more = head_on_ros2(ros, cfg, graph, scenario.robot,
                                           time.time() - clock.now())
             listeners.append(listener)
-            hooks.append(hook)
+            hooks.extend(more)
         system = AttentionSystem(graph, neck, cfg, "paper", clock, scenario=scenario,
                                  listeners=listeners, hooks=hooks, reporters=())
         wall0 = time.perf_counter()

@@ -156,11 +156,25 @@ def test_neck_run_ros2_publishes_the_head_and_follows_a_ros_planner(side, ros_ro
         AttentionEvent = idl.idl_class(types.store, "neck_msgs/msg/AttentionEvent")
         observer.next(lambda m: attended in m.get("key", "") and AttentionEvent.deserialize(
             bytes.fromhex(m["payload"])).kind == removed, 30)
-        tf = observer.next(lambda m: m.get("key", "").startswith("0/tf/"), 15)
-        frames = {t.child_frame_id for t in idl.idl_class(
-            types.store, "tf2_msgs/msg/TFMessage").deserialize(
-                bytes.fromhex(tf["payload"])).transforms}
-        assert frames == {"neck_pan_link", "head_tilt"}
+        TFMessage = idl.idl_class(types.store, "tf2_msgs/msg/TFMessage")
+
+        def tf_with(child):
+            def match(m):
+                if not m.get("key", "").startswith("0/tf/"):
+                    return False
+                return child in {t.child_frame_id for t in TFMessage.deserialize(
+                    bytes.fromhex(m["payload"])).transforms}
+            return match
+
+        joints = TFMessage.deserialize(bytes.fromhex(
+            observer.next(tf_with("neck_pan_link"), 15)["payload"])).transforms
+        assert {(t.header.frame_id, t.child_frame_id) for t in joints} == {
+            ("robot", "neck_pan_link"), ("neck_pan_link", "head_tilt")}
+        scene = TFMessage.deserialize(bytes.fromhex(
+            observer.next(tf_with("left"), 15)["payload"])).transforms
+        left = next(t.transform.translation for t in scene if t.child_frame_id == "left")
+        assert {t.header.frame_id for t in scene} == {"robot"}
+        assert (left.x, left.y, left.z) == (1.0, 0.8, 1.0)
         observer.next(lambda m: "0/attention/markers/" in m.get("key", ""), 15)
     finally:
         code, out, err = _stop(proc)
