@@ -42,8 +42,17 @@ class MetricsRecorder(ServerListener):
     def on_unreachable(self, pid: str, reason: str, t: float) -> None:
         self.metrics.unreachable(pid, reason, t)
 
+    def on_reachable(self, pid: str, t: float) -> None:
+        self.metrics.reachable(pid, t)
+
     def on_watchdog(self, goal: tuple[float, float], state: Any, t: float) -> None:
         self.metrics.watchdog(t)
+
+    def on_dwell(self, targets: Sequence[str], t: float) -> None:
+        self.metrics.dwell(targets, t)
+
+    def on_dwell_end(self, t: float, credited: bool) -> None:
+        self.metrics.dwell_end(t)
 
 
 @dataclass
@@ -61,6 +70,7 @@ class RunResult:
     dwell_s: float
     moving: bool | None                # None: no scene to tell
     extra: dict[str, Any] = field(default_factory=dict)
+    ignored: list[dict[str, str]] = field(default_factory=list)   # want_see giving no point
     # The run's start and end on its clock (not in the summary; a recording keeps them).
     t0: float | None = None
     t_end: float | None = None
@@ -80,12 +90,17 @@ class RunResult:
             "attended": r.attended,
             "unattended_s": stats(r.unattended_s),
             "unattended_observed_s": stats(r.unattended_observed_s),
+            "unattended_in_reach_max_s": r.in_reach_max_s,
             "epoch_times_s": r.epoch_times_s,
             "epoch_rotation_rad": [e["rotation"] for e in r.epochs],
             "fovea_fraction": r.fovea_fraction,
             "observed_fraction": r.observed_fraction,
             "rotation_rad": r.rotation_rad,
+            "tracking_error_rad": (None if r.tracking_error_rad is None
+                                   else dict(r.tracking_error_rad)),
             "unreachable": r.unreachable,
+            "unreachable_reasons": r.unreachable_reasons,
+            "ignored": [dict(e) for e in self.ignored],
             "watchdog": r.watchdog,
             "per_point_max_s": r.per_point_max_s,
             "per_point_max_observed_s": r.per_point_max_observed_s,

@@ -19,8 +19,8 @@ import argparse
 import json
 import sys
 
-from neck_cli.capture import missing_extra, serve_until_interrupted
-from neck_cli.exits import EXIT_OK, EXIT_USAGE
+from neck_cli.capture import missing_extra, serve_until_interrupted, spawn_problem
+from neck_cli.exits import EXIT_FAIL, EXIT_OK, EXIT_USAGE
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -128,11 +128,13 @@ def _plot(rec, result, out: str) -> None:
 
 
 def _format_attention(s: dict, start: dict) -> str:
-    """``neck simulate``'s text; a recording of ``neck run`` says so instead of 'simulated'."""
+    """``neck simulate``'s text; a recording of ``neck run``, or of a run that did not end
+    (no wall time), says what recorded it instead of 'simulated in'."""
     from neck_cli.attention_cmds import format_summary
 
     lines = format_summary(s).splitlines()
-    if start.get("command") != "simulate":
+    wall = s.get("wall_s")
+    if start.get("command") != "simulate" or not isinstance(wall, float) or wall != wall:
         lines[0] = (f"scenario {s['scenario']}  policy {s['policy']}  {s['duration_s']:.1f} s "
                     f"recorded by neck {start.get('command')} ({start.get('clock')} clock)")
     return "\n".join(lines)
@@ -151,7 +153,7 @@ def format_joints(s: dict) -> str:
 
 
 def cmd_view(args: argparse.Namespace) -> int:
-    problem = missing_extra("rerun", "viz")
+    problem = missing_extra("rerun", "viz") or spawn_problem(args.mode)
     if problem:
         _err("view", problem)
         return EXIT_USAGE
@@ -175,7 +177,11 @@ def cmd_view(args: argparse.Namespace) -> int:
                      stamp_offset_s=float(rec.start.data.get("stamp_offset_s", 0.0)))
     for record in rec.records:
         view.log(record)
-    sink.close()
+    try:
+        sink.close()
+    except Exception as exc:      # rerun's RuntimeError: the viewer never came or went away
+        _err("view", f"the viewer did not take the recording: {exc}")
+        return EXIT_FAIL
     _err("view", f"{len(rec.records)} records drawn")
     if sink.address:
         serve_until_interrupted("view", sink.address)

@@ -69,11 +69,14 @@ def test_replay_recomputes_a_recording_cut_short(simulated, tmp_path, capsys):
         summary_ = make_reader(f).get_summary()
     assert summary_ is not None
     chunks = sorted(summary_.chunk_indexes, key=lambda c: c.chunk_start_offset)
-    assert len(chunks) >= 2     # at most 500 messages a chunk, however fast the machine
-    last = chunks[-1]
+    # At most 500 messages a chunk, however fast the machine: the run's second half starts
+    # in a chunk after the first. Killed as that chunk began to be written:
+    half = chunks[-1].message_end_time / 2
+    lost = next(c for c in chunks if c.message_end_time > half)
+    assert lost is not chunks[0]
     data = path.read_bytes()
-    cut = tmp_path / "cut.mcap"      # killed while the last chunk was being written
-    cut.write_bytes(data[: last.chunk_start_offset + last.chunk_length // 2])
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: lost.chunk_start_offset + 16])
     code, out, err = run(capsys, "replay", cut, "--json")
     assert code == 0 and err                      # notes: cut short, no end
     part = json.loads(out)
@@ -155,6 +158,31 @@ class _no_raise:
         return False
 
 
+def test_an_interrupted_simulation_keeps_a_whole_recording_without_an_end(tmp_path):
+    from recording.reader import read_recording
+
+    path = tmp_path / "long.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "neck_cli.main", "simulate",
+                             "exp2_three_tables", "--duration", "3600", "--record", str(path)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=ROOT, env=ENV)
+    try:
+        deadline = time.monotonic() + 120
+        while not (path.exists() and path.stat().st_size > 20_000):   # a few chunks in
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err
+    counts, _ = independent_read(path)        # closed: summary and footer written
+    assert counts["/joint_states"] > 0 and counts["/neck/run_info"] == 1    # START only
+    rec = read_recording(path)
+    assert rec.info.complete and rec.start is not None and rec.end is None
+
+
 def test_a_missing_extra_is_named(monkeypatch, tmp_path, capsys):
     import importlib.util
 
@@ -165,6 +193,16 @@ def test_a_missing_extra_is_named(monkeypatch, tmp_path, capsys):
     assert code == 2 and "[viz]" in err       # the extra to install is named
     code, _, err = run(capsys, "simulate", "exp1", "--record", tmp_path / "x.mcap")
     assert code == 2 and "[record]" in err
+
+
+def test_a_native_viewer_without_a_display_is_refused(monkeypatch, tmp_path, capsys):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    code, _, err = run(capsys, "simulate", "exp1", "--view", "spawn", "--record",
+                       tmp_path / "x.mcap")
+    assert code == 2 and not (tmp_path / "x.mcap").exists()
+    code, _, _ = run(capsys, "view", tmp_path / "x.mcap", "--mode", "spawn")
+    assert code == 2
 
 
 # -- neck monitor ------------------------------------------------------------------------
@@ -191,7 +229,10 @@ def test_monitor_warns_about_a_joint_outside_its_limits(fake, capsys):
     assert st["pan"]["torque"] is False and "goal" in st["pan"]
 
 
-def test_monitor_records_until_ctrl_c_and_exits_130(tmp_path):
+@pytest.mark.parametrize("signals", [(signal.SIGINT,), (signal.SIGTERM,),
+                                     (signal.SIGINT,) * 3],     # an impatient user
+                         ids=["ctrl-c", "sigterm", "ctrl-c-thrice"])
+def test_monitor_records_until_ctrl_c_and_exits_130(tmp_path, signals):
     path = tmp_path / "mon.mcap"
     proc = subprocess.Popen([sys.executable, "-m", "neck_cli.main", "monitor", "--port",
                              "fake://demo", "--record", str(path)], stdout=subprocess.PIPE,
@@ -199,14 +240,16 @@ def test_monitor_records_until_ctrl_c_and_exits_130(tmp_path):
     try:
         assert proc.stdout is not None and b"pan" in proc.stdout.readline()
         time.sleep(0.5)
-        proc.send_signal(signal.SIGINT)
+        for sig in signals:     # the later ones land while the recording is being closed
+            proc.send_signal(sig)
+            time.sleep(0.01)
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode == 130, err
-    counts, decoded = independent_read(path)
+    assert proc.returncode == 128 + signals[0], err
+    counts, decoded = independent_read(path)       # whole: its summary and footer written
     assert counts["/joint_states"] == counts["/diagnostics"] >= 1
     status = decoded["/diagnostics"][0].status
     assert [s.name for s in status] == ["neck/pan", "neck/tilt"]
