@@ -341,7 +341,7 @@ def _attend(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
     if capture is not None:
         listeners.append(capture.attention_feed(HeadModel.from_config(cfg)))
         hooks.append(capture.scene_watch(graph, scenario.robot))
-    ros = _ros2(args, cfg, neck, graph, scenario.robot, listeners, hooks)
+    ros = _ros2(args, scenario, cfg, neck, graph, duration, listeners, hooks)
     try:
         return _attend_on(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
                           caught, capture, policy, listeners, hooks, ros)
@@ -352,16 +352,25 @@ def _attend(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
             close_ros2(ros, "run")
 
 
-def _ros2(args, cfg, neck, graph, robot: str, listeners: list, hooks: list):
-    """The ROS 2 node ``--ros2`` asks for, its listener and hook added; or None."""
+def _ros2(args, scenario, cfg, neck, graph, duration: float, listeners: list, hooks: list):
+    """The ROS 2 node ``--ros2`` asks for, its listener and hooks added, the run's START
+    on ``/neck/run_info``; or None."""
     if not args.ros2:
         return None
     from neck_cli.ros2_opts import describe, head_on_ros2, open_ros2
+    from recording.records import RunInfo
 
     ros = open_ros2(args)
-    listener, more = head_on_ros2(ros, cfg, graph, robot, time.time() - neck.clock.now())
+    now = neck.clock.now()
+    simulated = bool(getattr(neck.clock, "simulated", False))    # stamped as the recording
+    offset = 0.0 if simulated else time.time() - now
+    listener, more = head_on_ros2(ros, cfg, graph, scenario.robot, offset)
     listeners.append(listener)
     hooks.extend(more)
+    ros.head.put(RunInfo(now, "start", {"command": "run",
+                                        "clock": "simulated" if simulated else "real",
+                                        "stamp_offset_s": offset, "head": cfg.to_dict(),
+                                        **_start(args, scenario, duration)}))
     _err(describe(ros))
     return ros
 
@@ -396,7 +405,11 @@ def _attend_on(args, scenario, cfg, neck, duration, graph, kg_info, console, sto
     ros_ok = True
     if ros is not None:      # closed before the summary: what was queued went out
         from neck_cli.ros2_opts import close_ros2
+        from recording.records import RunInfo
 
+        t0, t_end = system.times
+        ros.head.put(RunInfo(t_end if t_end is not None else neck.clock.now(), "end",
+                             end_data(t0, t_end, summary, policy)))
         stats, ros_ok = close_ros2(ros, "run")
         summary = {**summary, "ros2": stats}
     if args.json:
@@ -422,12 +435,17 @@ def _capture(args, scenario, cfg, neck, duration: float):
     when neither is asked for."""
     if not (args.record or args.view):
         return None
-    from attention.trials.experiments import scene_picture
-    from neck_cli.attention_cmds import start_data
     from neck_cli.capture import Capture
 
     capture = Capture(args, "run", cfg, simulated=bool(getattr(neck.clock, "simulated", False)),
-                      now=neck.clock.now(),
-                      start=start_data(scenario, args.policy, 0, 1.0, 0.025, 0.05, duration,
-                                       picture=scene_picture(scenario)))
+                      now=neck.clock.now(), start=_start(args, scenario, duration))
     return capture
+
+
+def _start(args, scenario, duration: float) -> dict:
+    """What the run's START description says of it (the recording's and ROS 2's)."""
+    from attention.trials.experiments import scene_picture
+    from neck_cli.attention_cmds import start_data
+
+    return start_data(scenario, args.policy, 0, 1.0, 0.025, 0.05, duration,
+                      picture=scene_picture(scenario))

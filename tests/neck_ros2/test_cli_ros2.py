@@ -176,6 +176,10 @@ def test_neck_run_ros2_publishes_the_head_and_follows_a_ros_planner(side, ros_ro
         assert {t.header.frame_id for t in scene} == {"robot"}
         assert (left.x, left.y, left.z) == (1.0, 0.8, 1.0)
         observer.next(lambda m: "0/attention/markers/" in m.get("key", ""), 15)
+        RunInfo = idl.idl_class(types.store, "neck_msgs/msg/RunInfo")
+        start = RunInfo.deserialize(bytes.fromhex(observer.next(
+            lambda m: "0/neck/run_info/" in m.get("key", ""), 15)["payload"]))
+        assert start.phase == 0 and json.loads(start.data)["command"] == "run"
     finally:
         code, out, err = _stop(proc)
     assert code == 130, err
@@ -185,6 +189,10 @@ def test_neck_run_ros2_publishes_the_head_and_follows_a_ros_planner(side, ros_ro
     assert ros["topics"]["sent"]["/joint_states"] > 10
     assert ros["graph"]["applied"] >= 4 and ros["graph"]["rejected"] == 0
     assert summary["points"] == 1      # one want_see target at a time
+    end = RunInfo.deserialize(bytes.fromhex(observer.next(
+        lambda m: "0/neck/run_info/" in m.get("key", "") and RunInfo.deserialize(
+            bytes.fromhex(m["payload"])).phase == 1, 15)["payload"]))
+    assert json.loads(end.data)["duration_s"] == summary["duration_s"]
     # The node left the graph.
     assert observer.next(lambda m: m.get("token") == node["token"] and not m["alive"], 15)
 
