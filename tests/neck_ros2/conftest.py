@@ -108,6 +108,13 @@ def side():
 
 
 @pytest.fixture
+def unused_port():
+    """Factory ``unused_port() -> int``: a free loopback TCP port (a fixture, as test files
+    of other directories have a module named ``conftest`` too)."""
+    return free_port
+
+
+@pytest.fixture
 def ros_router(side):
     """The port of a Zenoh router on loopback, in another process."""
     port = free_port()

@@ -10,7 +10,6 @@ import dataclasses
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -26,12 +25,6 @@ from neck_ros2 import kg_msgs as km  # noqa: E402
 from neck_ros2 import wire  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 SCENE = """schema = 1
@@ -197,11 +190,12 @@ def test_neck_run_ros2_publishes_the_head_and_follows_a_ros_planner(side, ros_ro
     assert observer.next(lambda m: m.get("token") == node["token"] and not m["alive"], 15)
 
 
-def test_neck_kg_serve_ros2_shares_the_graph_both_ways(side, ros_router, tmp_path):
+def test_neck_kg_serve_ros2_shares_the_graph_both_ways(side, ros_router, tmp_path,
+                                                      unused_port):
     scene = tmp_path / "scene.toml"
     scene.write_text(SCENE)
     planner = side("ros_planner.py", ros_router, "planner")
-    port = free_port()
+    port = unused_port()
     proc = _neck("kg", "serve", str(scene), "--listen", f"tcp/127.0.0.1:{port}", "--ros2",
                  "--ros2-connect", f"tcp/127.0.0.1:{ros_router}")
     try:

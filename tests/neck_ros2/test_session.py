@@ -84,10 +84,8 @@ def test_remote_endpoints_need_the_allow_flag():
     assert DEFAULT_ROUTER == "tcp/127.0.0.1:7447"
 
 
-def test_an_absent_router_delays_nothing_and_is_joined_when_it_comes(side):
-    from conftest import free_port  # type: ignore[import-not-found]
-
-    port = free_port()
+def test_an_absent_router_delays_nothing_and_is_joined_when_it_comes(side, unused_port):
+    port = unused_port()
     t0 = time.monotonic()
     with Ros2Session(connect=[f"tcp/127.0.0.1:{port}"], domain=0, retry_s=0.2) as s:
         pub = s.publisher(s.node("neck"), "/joint_states", "sensor_msgs/msg/JointState", JS)
