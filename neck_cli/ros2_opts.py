@@ -9,8 +9,8 @@ opens (exit 2): a ``--ros2-*`` flag without ``--ros2``, the ``ros2`` extra not i
 (naming it), a bad node name or namespace, a non-loopback endpoint without
 ``--ros2-allow-remote`` (``neck kg serve`` has one ``--allow-remote`` for both), a bad
 ``ROS_DOMAIN_ID``. :func:`open_ros2` makes the :class:`neck_ros2.Ros2Node`;
-:func:`head_on_ros2` adds a run's head to it, :func:`close_ros2` closes it and says what
-went out.
+:func:`head_on_ros2` adds a run's head to it (:func:`run_on_ros2`: all ``neck run``
+needs), :func:`close_ros2` closes it and says what went out.
 """
 
 from __future__ import annotations
@@ -127,11 +127,42 @@ def head_on_ros2(ros: Any, config: Any, graph: Any, robot: str,
                       GraphFrames(graph, head.encoder.geometry, head.put)]
 
 
-def close_ros2(ros: Any, command: str) -> tuple[dict[str, Any], bool]:
-    """Close ``ros`` (what is queued goes out first); its stats, and False if the graph
-    bridge had stopped. Says on stderr what was sent and what was lost."""
+def run_on_ros2(args: argparse.Namespace, config: Any, clock: Any, graph: Any, robot: str,
+                listeners: list[Any], hooks: list[Any], *, start: dict[str, Any]) -> Any:
+    """``neck run --ros2``: the node, its listener and hooks added to the run's, the
+    run's START (``start``, the recording's description) on ``/neck/run_info``, its line
+    on stderr. Stamped as the recording stamps: simulated time, else wall time."""
+    import sys
+    import time
+
+    from recording.records import RunInfo
+
+    ros = open_ros2(args)
+    now = clock.now()
+    simulated = bool(getattr(clock, "simulated", False))
+    offset = 0.0 if simulated else time.time() - now
+    listener, more = head_on_ros2(ros, config, graph, robot, offset)
+    listeners.append(listener)
+    hooks.extend(more)
+    ros.head.put(RunInfo(now, "start", {"command": "run",
+                                        "clock": "simulated" if simulated else "real",
+                                        "stamp_offset_s": offset, "head": config.to_dict(),
+                                        **start}))
+    print(f"neck run: {describe(ros)}", file=sys.stderr, flush=True)
+    return ros
+
+
+def close_ros2(ros: Any, command: str, now: float | None = None,
+               end: dict[str, Any] | None = None) -> tuple[dict[str, Any], bool]:
+    """Close ``ros`` (``end``, a run's END description at ``now``, and what is queued go
+    out first); its stats, and False if the graph bridge or the publisher had stopped.
+    Says on stderr what was sent and what was lost."""
     import sys
 
+    if end is not None and ros.head is not None and now is not None:
+        from recording.records import RunInfo
+
+        ros.head.put(RunInfo(now, "end", end))
     failed = None
     try:
         ros.check_health()

@@ -20,16 +20,13 @@ import argparse
 import json
 import logging
 import math
-import shutil
 import sys
 import threading
-import time
 
 from neck_cli.common import scenario_arg
 from neck_cli.exits import EXIT_FAIL, EXIT_OK, EXIT_USAGE, guard
 from neck_cli.signals import calling, signal_name
 
-PLAIN_EVERY_S = 10.0     # status lines when stderr is not a terminal
 REFRESH_S = 0.2          # the live status line
 
 
@@ -82,70 +79,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _err(message: str) -> None:
     print(f"neck run: {message}", file=sys.stderr, flush=True)
-
-
-class _Console:
-    """stderr: the status line and log messages, from any thread, without mangling."""
-
-    def __init__(self, stream):
-        self.stream = stream
-        try:
-            self.tty = stream.isatty()
-        except (AttributeError, ValueError):
-            self.tty = False
-        self.lock = threading.Lock()
-        self.shown = False           # a status line is on the screen, without newline
-        self.last_plain = -math.inf
-
-    def status(self, text: str, now: float) -> None:
-        with self.lock:
-            if self.tty:
-                width = shutil.get_terminal_size((100, 20)).columns - 1
-                self.stream.write("\r" + text[:width] + "\x1b[K")
-                self.shown = True
-            elif now - self.last_plain >= PLAIN_EVERY_S:
-                self.stream.write(text + "\n")
-                self.last_plain = now
-            self.stream.flush()
-
-    def message(self, text: str) -> None:
-        with self.lock:
-            if self.shown:
-                self.stream.write("\r\x1b[K")
-                self.shown = False
-            self.stream.write(text + "\n")
-            self.stream.flush()
-
-    def end(self) -> None:
-        with self.lock:
-            if self.shown:
-                self.stream.write("\r\x1b[K")
-                self.stream.flush()
-                self.shown = False
-
-
-class _LogHandler(logging.Handler):
-    def __init__(self, console: _Console):
-        super().__init__(logging.WARNING)
-        self.console = console
-        self.setFormatter(logging.Formatter("neck run: %(message)s"))
-
-    def emit(self, record: logging.LogRecord) -> None:
-        try:
-            self.console.message(self.format(record))
-        except Exception:
-            self.handleError(record)
-
-
-def status_text(st, duration: float) -> str:
-    target = ", ".join(st.target[:2]) + (f" +{len(st.target) - 2}" if len(st.target) > 2 else "")
-    c = st.counters
-    text = (f"{st.time_s:7.1f}/{duration:.0f} s  target {target or '-'}  points {st.points}  "
-            f"max unattended {st.max_unattended_s:5.1f} s  alerts {len(st.alerts)}  "
-            f"retries {c.get('retries', 0)}")
-    if c.get("failed_cycles"):
-        text += f"  failed {c['failed_cycles']}"
-    return text
 
 
 def format_run(s: dict, port: str) -> str:
@@ -297,9 +230,10 @@ def _graph(args, scenario, shared):
 
 def _run(args, scenario, cfg, neck, duration: float, graph, kg_info) -> int:
     from neck_cli.capture import serve_until_interrupted
+    from neck_cli.run_console import Console, LogHandler
 
-    console = _Console(sys.stderr)
-    handler = _LogHandler(console)
+    console = Console(sys.stderr)
+    handler = LogHandler(console)
     loggers = [logging.getLogger(name) for name in ("attention", "kg", "neck_ros2")]
     for lg in loggers:
         lg.addHandler(handler)
@@ -341,7 +275,12 @@ def _attend(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
     if capture is not None:
         listeners.append(capture.attention_feed(HeadModel.from_config(cfg)))
         hooks.append(capture.scene_watch(graph, scenario.robot))
-    ros = _ros2(args, scenario, cfg, neck, graph, duration, listeners, hooks)
+    ros = None
+    if args.ros2:
+        from neck_cli.ros2_opts import run_on_ros2
+
+        ros = run_on_ros2(args, cfg, neck.clock, graph, scenario.robot, listeners, hooks,
+                          start=_start(args, scenario, duration))
     try:
         return _attend_on(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
                           caught, capture, policy, listeners, hooks, ros)
@@ -352,33 +291,11 @@ def _attend(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
             close_ros2(ros, "run")
 
 
-def _ros2(args, scenario, cfg, neck, graph, duration: float, listeners: list, hooks: list):
-    """The ROS 2 node ``--ros2`` asks for, its listener and hooks added, the run's START
-    on ``/neck/run_info``; or None."""
-    if not args.ros2:
-        return None
-    from neck_cli.ros2_opts import describe, head_on_ros2, open_ros2
-    from recording.records import RunInfo
-
-    ros = open_ros2(args)
-    now = neck.clock.now()
-    simulated = bool(getattr(neck.clock, "simulated", False))    # stamped as the recording
-    offset = 0.0 if simulated else time.time() - now
-    listener, more = head_on_ros2(ros, cfg, graph, scenario.robot, offset)
-    listeners.append(listener)
-    hooks.extend(more)
-    ros.head.put(RunInfo(now, "start", {"command": "run",
-                                        "clock": "simulated" if simulated else "real",
-                                        "stamp_offset_s": offset, "head": cfg.to_dict(),
-                                        **_start(args, scenario, duration)}))
-    _err(describe(ros))
-    return ros
-
-
 def _attend_on(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
                caught: list[int], capture, policy, listeners, hooks, ros) -> int:
     from attention.system import AttentionSystem
     from neck_cli.attention_cmds import end_data, summary_reporters
+    from neck_cli.run_console import status_text
 
     # The scenario's own content defines the bound, on a shared graph too.
     system = AttentionSystem(graph, neck, cfg, policy, neck.clock, scenario=scenario,
@@ -405,12 +322,10 @@ def _attend_on(args, scenario, cfg, neck, duration, graph, kg_info, console, sto
     ros_ok = True
     if ros is not None:      # closed before the summary: what was queued went out
         from neck_cli.ros2_opts import close_ros2
-        from recording.records import RunInfo
 
         t0, t_end = system.times
-        ros.head.put(RunInfo(t_end if t_end is not None else neck.clock.now(), "end",
-                             end_data(t0, t_end, summary, policy)))
-        stats, ros_ok = close_ros2(ros, "run")
+        stats, ros_ok = close_ros2(ros, "run", t_end if t_end is not None else neck.clock.now(),
+                                   end_data(t0, t_end, summary, policy))
         summary = {**summary, "ros2": stats}
     if args.json:
         print(json.dumps(summary), flush=True)
