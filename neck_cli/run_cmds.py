@@ -2,6 +2,7 @@
 
     neck run SCENARIO --port URL [--config FILE] [--policy NAME] [--duration S] [--json]
              [--record PATH] [--view [MODE]]
+             [--ros2 [--ros2-connect EP]... [--ros2-name NAME] [--ros2-namespace NS] ...]
              [--kg-name NAME [--kg-listen EP]... [--kg-connect EP]... [--kg-scouting]
                              [--kg-allow-remote] [--kg-config FILE]]
 
@@ -9,6 +10,8 @@ Ctrl-C, SIGTERM or SIGHUP stop it at its next tick and bring the head to rest, t
 exits 128 + the signal; bad input is exit 2 before anything moves (``docs/design.md``,
 Command line: neck run). ``--record`` and ``--view`` record the run and show it live
 (:mod:`neck_cli.capture`); they never slow the loop, and a recording is closed on every path.
+``--ros2`` makes the head a ROS 2 node on rmw_zenoh (:mod:`neck_cli.ros2_opts`): its topics
+off the loop's thread, the graph shared on ``graph_update``.
 """
 
 from __future__ import annotations
@@ -17,7 +20,6 @@ import argparse
 import json
 import logging
 import math
-import shutil
 import sys
 import threading
 
@@ -25,7 +27,6 @@ from neck_cli.common import scenario_arg
 from neck_cli.exits import EXIT_FAIL, EXIT_OK, EXIT_USAGE, guard
 from neck_cli.signals import calling, signal_name
 
-PLAIN_EVERY_S = 10.0     # status lines when stderr is not a terminal
 REFRESH_S = 0.2          # the live status line
 
 
@@ -53,6 +54,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from neck_cli.capture import add_capture_options
 
     add_capture_options(p, view=True)
+    from neck_cli.ros2_opts import add_ros2_options
+
+    add_ros2_options(p)
     kg = p.add_argument_group(
         "shared graph (Zenoh)",
         "run on a replicated graph that planners in other processes write "
@@ -75,70 +79,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _err(message: str) -> None:
     print(f"neck run: {message}", file=sys.stderr, flush=True)
-
-
-class _Console:
-    """stderr: the status line and log messages, from any thread, without mangling."""
-
-    def __init__(self, stream):
-        self.stream = stream
-        try:
-            self.tty = stream.isatty()
-        except (AttributeError, ValueError):
-            self.tty = False
-        self.lock = threading.Lock()
-        self.shown = False           # a status line is on the screen, without newline
-        self.last_plain = -math.inf
-
-    def status(self, text: str, now: float) -> None:
-        with self.lock:
-            if self.tty:
-                width = shutil.get_terminal_size((100, 20)).columns - 1
-                self.stream.write("\r" + text[:width] + "\x1b[K")
-                self.shown = True
-            elif now - self.last_plain >= PLAIN_EVERY_S:
-                self.stream.write(text + "\n")
-                self.last_plain = now
-            self.stream.flush()
-
-    def message(self, text: str) -> None:
-        with self.lock:
-            if self.shown:
-                self.stream.write("\r\x1b[K")
-                self.shown = False
-            self.stream.write(text + "\n")
-            self.stream.flush()
-
-    def end(self) -> None:
-        with self.lock:
-            if self.shown:
-                self.stream.write("\r\x1b[K")
-                self.stream.flush()
-                self.shown = False
-
-
-class _LogHandler(logging.Handler):
-    def __init__(self, console: _Console):
-        super().__init__(logging.WARNING)
-        self.console = console
-        self.setFormatter(logging.Formatter("neck run: %(message)s"))
-
-    def emit(self, record: logging.LogRecord) -> None:
-        try:
-            self.console.message(self.format(record))
-        except Exception:
-            self.handleError(record)
-
-
-def status_text(st, duration: float) -> str:
-    target = ", ".join(st.target[:2]) + (f" +{len(st.target) - 2}" if len(st.target) > 2 else "")
-    c = st.counters
-    text = (f"{st.time_s:7.1f}/{duration:.0f} s  target {target or '-'}  points {st.points}  "
-            f"max unattended {st.max_unattended_s:5.1f} s  alerts {len(st.alerts)}  "
-            f"retries {c.get('retries', 0)}")
-    if c.get("failed_cycles"):
-        text += f"  failed {c['failed_cycles']}"
-    return text
 
 
 def format_run(s: dict, port: str) -> str:
@@ -180,8 +120,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         _err("--port URL is required (or set NECK_PORT)")
         return EXIT_USAGE
     from neck_cli.capture import check_capture
+    from neck_cli.ros2_opts import check_ros2
 
-    problem = check_capture(args)
+    problem = check_capture(args) or check_ros2(args)
     if problem:
         _err(problem)
         return EXIT_USAGE
@@ -289,10 +230,11 @@ def _graph(args, scenario, shared):
 
 def _run(args, scenario, cfg, neck, duration: float, graph, kg_info) -> int:
     from neck_cli.capture import serve_until_interrupted
+    from neck_cli.run_console import Console, LogHandler
 
-    console = _Console(sys.stderr)
-    handler = _LogHandler(console)
-    loggers = [logging.getLogger(name) for name in ("attention", "kg")]
+    console = Console(sys.stderr)
+    handler = LogHandler(console)
+    loggers = [logging.getLogger(name) for name in ("attention", "kg", "neck_ros2")]
     for lg in loggers:
         lg.addHandler(handler)
         if lg.getEffectiveLevel() > logging.WARNING:
@@ -327,14 +269,33 @@ def _attend(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
             caught: list[int], capture) -> int:
     from attention.kinematics import HeadModel
     from attention.policies import make_policy
-    from attention.system import AttentionSystem
-    from neck_cli.attention_cmds import end_data, summary_reporters
 
     policy = make_policy(args.policy)    # an object: END keeps a planning policy's plan
     listeners, hooks = [], []
     if capture is not None:
         listeners.append(capture.attention_feed(HeadModel.from_config(cfg)))
         hooks.append(capture.scene_watch(graph, scenario.robot))
+    ros = None
+    if args.ros2:
+        from neck_cli.ros2_opts import run_on_ros2
+
+        ros = run_on_ros2(args, cfg, neck.clock, graph, scenario.robot, listeners, hooks,
+                          start=_start(args, scenario, duration))
+    try:
+        return _attend_on(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
+                          caught, capture, policy, listeners, hooks, ros)
+    finally:
+        if ros is not None and not ros.closed:    # _attend_on closes it on its way out
+            from neck_cli.ros2_opts import close_ros2
+
+            close_ros2(ros, "run")
+
+
+def _attend_on(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
+               caught: list[int], capture, policy, listeners, hooks, ros) -> int:
+    from attention.system import AttentionSystem
+    from neck_cli.attention_cmds import end_data, summary_reporters
+    from neck_cli.run_console import status_text
 
     # The scenario's own content defines the bound, on a shared graph too.
     system = AttentionSystem(graph, neck, cfg, policy, neck.clock, scenario=scenario,
@@ -358,6 +319,14 @@ def _attend(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
     assert summary is not None  # the run started above
     if kg_info is not None:
         summary = {**summary, "kg": {**kg_info, "peers": graph.peers()}}
+    ros_ok = True
+    if ros is not None:      # closed before the summary: what was queued went out
+        from neck_cli.ros2_opts import close_ros2
+
+        t0, t_end = system.times
+        stats, ros_ok = close_ros2(ros, "run", t_end if t_end is not None else neck.clock.now(),
+                                   end_data(t0, t_end, summary, policy))
+        summary = {**summary, "ros2": stats}
     if args.json:
         print(json.dumps(summary), flush=True)
     else:
@@ -368,7 +337,7 @@ def _attend(args, scenario, cfg, neck, duration, graph, kg_info, console, stop,
         code = capture.finish(t_end if t_end is not None else neck.clock.now(),
                               end_data(t0, t_end, summary, policy), wait_view=False)
     # The error itself went to stderr as it happened (the log) and is in the summary.
-    if system.error is not None:
+    if system.error is not None or not ros_ok:
         return EXIT_FAIL
     if caught:
         _err(f"interrupted by {reason}: the head was brought to rest")
@@ -381,12 +350,17 @@ def _capture(args, scenario, cfg, neck, duration: float):
     when neither is asked for."""
     if not (args.record or args.view):
         return None
-    from attention.trials.experiments import scene_picture
-    from neck_cli.attention_cmds import start_data
     from neck_cli.capture import Capture
 
     capture = Capture(args, "run", cfg, simulated=bool(getattr(neck.clock, "simulated", False)),
-                      now=neck.clock.now(),
-                      start=start_data(scenario, args.policy, 0, 1.0, 0.025, 0.05, duration,
-                                       picture=scene_picture(scenario)))
+                      now=neck.clock.now(), start=_start(args, scenario, duration))
     return capture
+
+
+def _start(args, scenario, duration: float) -> dict:
+    """What the run's START description says of it (the recording's and ROS 2's)."""
+    from attention.trials.experiments import scene_picture
+    from neck_cli.attention_cmds import start_data
+
+    return start_data(scenario, args.policy, 0, 1.0, 0.025, 0.05, duration,
+                      picture=scene_picture(scenario))
