@@ -1,14 +1,15 @@
 """``neck simulate``: run an attention scenario on the emulated head in simulated time.
 
-    neck simulate SCENARIO [--policy NAME[,NAME...]] [--duration S] [--json]
-                  [--dynamics {ideal,motor}] [--load {horn,camera}]
+    neck simulate SCENARIO [--policy NAME[,NAME...]] [--duration S] [--head NAME|FILE]
+                  [--json] [--dynamics {ideal,motor}] [--load {horn,camera}]
                   [--plot DIR] [--record PATH] [--view [MODE] [--speed X]]
 
 SCENARIO is a scenario file or a bundled scene's name; the ``--policy`` names come from
 the policy registry, several separated by commas (one trial each, one summary each: with
 ``--json`` one JSON object a line). ``--plot DIR`` draws the demo's figures for the scene
 and these policies into DIR. ``--record`` and ``--view`` (one policy) record the trial
-and show it live (:mod:`neck_cli.capture`); ``--speed`` paces it for the view. A bad
+and show it live (:mod:`neck_cli.capture`); ``--speed`` paces it for the view. ``--head``
+runs the scene on a preset head (``tiago``) or a head file instead of its own. A bad
 scenario or argument, or a missing optional extra, exits 2 before anything runs. There
 is no seed: a trial is deterministic (simulated clock, no noise, ties broken by arrival
 order), so a seed would change nothing. Off the ideal model, the summary names the model
@@ -45,6 +46,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         f"{', '.join(policy_names())} (default: paper)")
     p.add_argument("--duration", type=float, metavar="S",
                    help="simulated seconds (default: the scenario's duration)")
+    p.add_argument("--head", metavar="NAME|FILE", default=None,
+                   help="run on this head instead of the scenario's: a preset (default, "
+                        "tiago) or a head file")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object (one a line for several policies)")
     p.add_argument("--plot", metavar="DIR",
@@ -103,6 +107,17 @@ def run_simulate(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         print(f"neck simulate: bad scenario: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    if args.head is not None:
+        from dataclasses import replace
+
+        from neck_driver.errors import ConfigError
+        from neck_driver.presets import load_head
+
+        try:
+            scenario = replace(scenario, head=load_head(args.head))
+        except ConfigError as exc:
+            print(f"neck simulate: bad --head: {exc}", file=sys.stderr)
+            return EXIT_USAGE
     runs: dict[tuple[str, str], dict[str, Any]] = {}
     code = EXIT_OK
     for policy in args.policy:

@@ -7,27 +7,31 @@ plain JSON-ready data: ``{"schema", "duration_s", "dwell_s", "seed", "dynamics",
 "scenes": {scene: {"points", "lower_bound_s", "lower_bound", "picture", "policies":
 {policy: run}}}}``, a run
 holding its ``summary`` (without the per-point maps), ``series``, ``epochs`` and, for
-``coverage``, its final ``plan``. With ``jobs > 1`` trials run in a process pool (forked
-when the caller holds a single thread, else spawned: a fork copies held locks), and the
-pool is shut down and joined before :func:`run_grid` returns or raises, Ctrl-C included.
+``coverage``, its final ``plan``, and ``counts`` (:mod:`attention.trials.counting`: the
+same run counted as fovea entries and as the published code's log). ``head`` replaces
+every scene's head file (``--head``). With ``jobs > 1`` trials run in a process pool
+(:func:`attention.trials.pool.run_tasks`).
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
+from .pool import run_tasks
+
 __all__ = ["SCENES", "POLICIES", "run_one", "run_grid", "run_entry", "results_for",
-           "fovea_curve", "table_rows", "scene_picture", "plan_data"]
+           "fovea_curve", "table_rows", "scene_picture", "scene_phase_list", "plan_data"]
 
 #: The paper's scenes (experiment 1, then experiment 2 with one, two and three tables).
 SCENES = ("exp1", "exp2_one_table", "exp2_two_tables", "exp2_three_tables")
-#: The paper's policy, its two baselines, and ours.
-POLICIES = ("paper", "round-robin", "scan", "coverage")
+#: The paper's policy, its two baselines, ours, and the paper's three as its code ran them.
+POLICIES = ("paper", "round-robin", "scan", "coverage", "paper-code", "round-robin-code",
+            "scan-code")
 #: Resolution of the series kept for the figures (seconds).
 SERIES_STEP_S = 0.25
 
@@ -82,33 +86,45 @@ def run_entry(scene: str, policy: str, summary: dict[str, Any], report: Any, t0:
 
 
 def run_one(scene: str, policy: str, duration: float | None = None, seed: int = 0,
-            dwell: float = 1.0, dynamics: str = "ideal", load: str | None = None,
+            dwell: float = 1.0, head: Any = None, dynamics: str = "ideal",
+            load: str | None = None, *, scenario: Any = None,
+            policy_options: dict[str, Any] | None = None, bound: bool = True,
             **options: Any) -> dict[str, Any]:
     """One trial of a bundled scene (or a scenario path) with a policy by name, both
-    joints on the emulator model ``dynamics`` carrying ``load``; ``options`` go to
+    joints on the emulator model ``dynamics`` carrying ``load``.
+
+    ``head`` (a ``HeadConfig``) replaces the scene's head; ``scenario`` is run instead of
+    loading ``scene`` (which then only names it); ``policy_options`` go to the policy;
+    ``bound=False`` skips the scene's lower bound; ``options`` go to
     :func:`attention.trials.simulate.simulate` (``listeners``, ``hooks``, ``reporters``
-    added to the lower bound). The run's full summary is in ``full_summary``."""
+    added to the lower bound's). The run's full summary is in ``full_summary``."""
     from ..policies import make_policy
     from .bounds import lower_bound_reporter
+    from .counting import count_listeners, counts
     from .scenario_file import bundled_scenarios, load_scenario
     from .simulate import dynamics_options, simulate
 
-    bundled = bundled_scenarios()
-    scenario = load_scenario(bundled.get(scene, scene))
-    pol = make_policy(policy)
-    reporters = [lower_bound_reporter, *options.pop("reporters", ())]
+    if scenario is None:
+        scenario = load_scenario(bundled_scenarios().get(scene, scene))
+    if head is not None:
+        scenario = replace(scenario, head=head)
+    pol = make_policy(policy, **(policy_options or {}))
+    logs = count_listeners(scenario.head_config())
+    reporters = [*([lower_bound_reporter] if bound else []), *options.pop("reporters", ())]
+    listeners = [*logs.values(), *options.pop("listeners", ())]
     result = simulate(scenario, pol, duration=duration, seed=seed, dwell=dwell,
-                      record_timeline=True, reporters=reporters,
+                      record_timeline=True, reporters=reporters, listeners=listeners,
                       servo_options=dynamics_options(dynamics, load), **options)
     assert result.t0 is not None
     summary = result.summary()
     run = run_entry(scene, policy, summary, result.report, result.t0, plan_data(pol),
                     result.wall_s)
+    run["counts"] = counts(logs)
     run["full_summary"] = summary
     return run
 
 
-def scene_picture(scene: Any) -> dict[str, Any]:
+def scene_picture(scene: Any, head: Any = None) -> dict[str, Any]:
     """What the scene pictures draw: the head, the tables (the frames placed in the robot
     frame) and the points of the scene's largest phase, in the robot frame, with their
     target poses; ``static``: the scene has no events; ``phases``: the scene's phases
@@ -121,6 +137,8 @@ def scene_picture(scene: Any) -> dict[str, Any]:
 
     scenario = (scene if isinstance(scene, Scenario)
                 else load_scenario(bundled_scenarios().get(scene, scene)))
+    if head is not None:
+        scenario = replace(scenario, head=head)
     config = scenario.head_config()
     head = HeadModel.from_config(config)
     phases = scene_phases(scenario)
@@ -143,16 +161,19 @@ def scene_picture(scene: Any) -> dict[str, Any]:
     }
 
 
-def _context() -> Any:
-    """``fork`` when this process runs a single thread (fast, and the caller's main
-    module need not be importable), else ``spawn`` (forking a process that holds
-    threads can copy a held lock)."""
-    import multiprocessing
-    import threading
+def scene_phase_list(scene: str, head: Any = None, duration: float | None = None,
+                     scenario: Any = None) -> list[dict[str, Any]]:
+    """The scene's static phases as ``[{"start_s", "end_s", "points"}]`` (the claims
+    tell experiment 1's one-table epochs from its two-table ones by them)."""
+    from .bounds import scene_phases
+    from .scenario_file import bundled_scenarios, load_scenario
 
-    if threading.active_count() == 1 and "fork" in multiprocessing.get_all_start_methods():
-        return multiprocessing.get_context("fork")
-    return multiprocessing.get_context("spawn")
+    if scenario is None:
+        scenario = load_scenario(bundled_scenarios().get(scene, scene))
+    if head is not None:
+        scenario = replace(scenario, head=head)
+    return [{"start_s": p.start_s, "end_s": p.end_s, "points": len(p.ids)}
+            for p in scene_phases(scenario, duration)]
 
 
 def _job(args: tuple) -> dict[str, Any]:
@@ -161,7 +182,7 @@ def _job(args: tuple) -> dict[str, Any]:
 
 def run_grid(scenes: Sequence[str] = SCENES, policies: Sequence[str] = POLICIES, *,
              duration: float | None = None, seed: int = 0, dwell: float = 1.0, jobs: int = 1,
-             progress: Progress | None = None, dynamics: str = "ideal",
+             head: Any = None, progress: Progress | None = None, dynamics: str = "ideal",
              load: str | None = None) -> dict[str, Any]:
     """Every scene x policy trial; see the module docstring for the result's shape.
 
@@ -170,7 +191,7 @@ def run_grid(scenes: Sequence[str] = SCENES, policies: Sequence[str] = POLICIES,
     from .simulate import dynamics_options
 
     dynamics_options(dynamics, load)   # a bad name fails here, not in a worker
-    tasks = [(scene, policy, duration, seed, dwell, dynamics, load)
+    tasks = [(scene, policy, duration, seed, dwell, head, dynamics, load)
              for scene in scenes for policy in policies]
     total = len(tasks)
     runs: dict[tuple[str, str], dict[str, Any]] = {}
@@ -181,25 +202,15 @@ def run_grid(scenes: Sequence[str] = SCENES, policies: Sequence[str] = POLICIES,
         if progress is not None:
             progress(len(runs), total, run)
 
-    if jobs <= 1 or total <= 1:
-        for task in tasks:
-            done(_job(task))
-    else:
-        pool = ProcessPoolExecutor(max_workers=min(jobs, total), mp_context=_context())
-        try:
-            pending = {pool.submit(_job, task) for task in tasks}
-            while pending:
-                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    done(fut.result())
-        finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+    run_tasks(_job, tasks, jobs, done)
 
     ordered = {(s, p): runs[(s, p)] for s in scenes for p in policies}
     for run in ordered.values():
         run.pop("full_summary", None)
-    out = results_for(ordered, {scene: scene_picture(scene) for scene in scenes}, dwell=dwell,
-                      seed=seed, dynamics=dynamics, load=load)
+    out = results_for(ordered, {scene: scene_picture(scene, head) for scene in scenes},
+                      dwell=dwell, seed=seed, dynamics=dynamics, load=load)
+    for scene, entry in out["scenes"].items():
+        entry["phases"] = scene_phase_list(scene, head, out["duration_s"])
     out["wall_s"] = time.perf_counter() - wall0
     return out
 

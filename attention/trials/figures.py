@@ -28,6 +28,9 @@ POLICY_STYLE = {
     "round-robin": {"color": "#ff7f0e", "marker": "s", "label": "round robin"},
     "scan": {"color": "#2ca02c", "marker": "^", "label": "scan"},
     "coverage": {"color": "#d62728", "marker": "D", "label": "coverage (ours)"},
+    "paper-code": {"color": "#9467bd", "marker": "v", "label": "paper, as its code"},
+    "round-robin-code": {"color": "#8c564b", "marker": "P", "label": "round robin, as its code"},
+    "scan-code": {"color": "#7f7f7f", "marker": "X", "label": "scan, as its code"},
 }
 PAPER_NOTE = ("paper (optimized): the paper's Algorithm 1 - no point twice before every "
               "point once, then the least move time from the measured pose, points already "
