@@ -7,6 +7,12 @@ once per node (naming it, its type and the known types, or the missing transform
 keeps the list the run's summary reports as ``ignored`` (``node``, ``type``, ``reason``):
 every node that was ignored and never got points during the run. It only watches: the
 clients decide what gets points.
+
+Its ``listeners`` (:class:`attention.server.ServerListener`) hear ``on_ignored`` each time
+a target becomes ignored (or its reason changes) and ``on_served`` when a target gives
+points: the first time, and again after being ignored - together what a recording needs to
+rebuild the list. They are called on the thread that changed the graph, ``t`` from
+``clock`` (0 without one).
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from .clients import WANT_SEE, robots_wanting
+from .server.listeners import ServerListener, emit
 
 __all__ = ["IgnoredTargets", "UNKNOWN_TYPE", "NO_TRANSFORM"]
 
@@ -29,9 +36,13 @@ NO_TRANSFORM = "no transform to the robot"
 class IgnoredTargets:
     """The ``want_see`` targets of ``graph`` that no client of ``types`` turns into points."""
 
-    def __init__(self, graph: Any, types: Sequence[str]):
+    def __init__(self, graph: Any, types: Sequence[str], *,
+                 listeners: Sequence[ServerListener] = (), clock: Any = None):
         self.graph = graph
         self.types = tuple(sorted(types))
+        # A list given is used as it is (a server's registry: one appended later hears).
+        self.listeners = listeners if isinstance(listeners, list) else list(listeners)
+        self.clock = clock
         self._lock = threading.RLock()
         self._now: dict[str, dict[str, str]] = {}       # node -> entry, ignored at present
         self._ever: dict[str, dict[str, str]] = {}      # node -> first entry
@@ -58,8 +69,11 @@ class IgnoredTargets:
             for target in sorted(set(self._now) | self._served):
                 self._check(target)
 
+    def _now_t(self) -> float:
+        return float(self.clock.now()) if self.clock is not None else 0.0
+
     def _check(self, target: str) -> None:
-        self._now.pop(target, None)
+        before = self._now.pop(target, None)
         robots = robots_wanting(self.graph, target)
         if not robots:
             return
@@ -74,9 +88,14 @@ class IgnoredTargets:
             entry = {"node": target, "type": node_type,
                      "reason": f"{NO_TRANSFORM} {robots[0]!r}"}
         else:
-            self._served.add(target)
+            if before is not None or target not in self._served:
+                self._served.add(target)
+                emit(self.listeners, "on_served", target, self._now_t())
             return
         self._now[target] = entry
+        if entry != before:
+            emit(self.listeners, "on_ignored", target, node_type, entry["reason"],
+                 self._now_t())
         if target not in self._ever:
             self._ever[target] = entry
             logger.warning("want_see %r -> %r (type %r) gives no point: %s", robots[0],

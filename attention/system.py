@@ -281,7 +281,8 @@ class AttentionSystem:
                                        points=self.client_points, types=self.client_types,
                                        on_error=lambda c, e: server.faults.client_failed(
                                            c.type_name, e))
-            run.ignored = IgnoredTargets(self.graph, [c.type_name for c in run.clients])
+            run.ignored = IgnoredTargets(self.graph, [c.type_name for c in run.clients],
+                                         listeners=server.listeners, clock=self.clock)
             try:
                 server.start()
             except Exception as exc:

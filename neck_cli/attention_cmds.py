@@ -214,7 +214,7 @@ def start_data(scenario: Any, policy: str, seed: int, dwell: float, tick: float,
 _DERIVED = ("scenario", "policy", "duration_s", "points", "attended", "unattended_s",
             "unattended_observed_s", "unattended_in_reach_max_s", "epoch_times_s",
             "epoch_rotation_rad", "fovea_fraction", "observed_fraction", "rotation_rad",
-            "tracking_error_rad", "unreachable", "unreachable_reasons", "watchdog",
+            "tracking_error_rad", "unreachable", "unreachable_reasons", "ignored", "watchdog",
             "per_point_max_s",
             "per_point_max_observed_s", "cycles", "samples", "tick_s", "dwell_s", "seed",
             "moving", "wall_s")

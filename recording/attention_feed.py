@@ -109,6 +109,12 @@ class AttentionFeed(ServerListener):
     def on_fault(self, kind: str, info: dict, t: float) -> None:
         self.put(Event(t, "fault", (), kind, (), _jsonable(info)))
 
+    def on_ignored(self, node: str, node_type: str, reason: str, t: float) -> None:
+        self.put(Event(t, "ignored", (node,), reason, (), {"type": node_type}))
+
+    def on_served(self, node: str, t: float) -> None:
+        self.put(Event(t, "served", (node,)))
+
 
 # The boxes a view draws for the stimulus types, in the node's frame: (centre, size), m.
 # They follow the clients' points: a table's surface at 0.75 m with seats at +-0.6 m, a

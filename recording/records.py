@@ -21,7 +21,7 @@ __all__ = ["JointSample", "JointHealth", "Health", "PointsSample", "Event", "Goa
            "RUN_PHASES", "SCENE_KINDS", "Record"]
 
 EVENT_KINDS = ("added", "removed", "attend", "unreachable", "fixation", "watchdog", "fault",
-               "reachable", "dwell", "dwell_end")
+               "reachable", "dwell", "dwell_end", "ignored", "served")
 RUN_PHASES = ("start", "end")
 SCENE_KINDS = ("table", "person", "object", "other")
 
@@ -96,9 +96,9 @@ class PointsSample:
 @dataclass(frozen=True)
 class Event:
     """An attention server event; ``kind`` is one of :data:`EVENT_KINDS`. ``detail``: how
-    (attend), why (unreachable), the fault's kind (fault) or the policy's note (fixation);
-    ``values``: the goal (pan, tilt) of a fixation or watchdog; ``info``: a fault's
-    details (JSON-able)."""
+    (attend), why (unreachable, ignored), the fault's kind (fault) or the policy's note
+    (fixation); ``values``: the goal (pan, tilt) of a fixation or watchdog; ``info``: a
+    fault's details, an ignored node's ``type`` (JSON-able)."""
 
     t: float
     kind: str

@@ -3,7 +3,8 @@
 :func:`replay` feeds the recorded samples and events, in file order, to a fresh
 :class:`attention.metrics.Metrics` built from the recorded head configuration - the same
 calls, with the same floats, that the run's own metrics got - so the numbers are the run's,
-recomputed, not copied. What no sample holds (cycles, wall time, the scene's lower bound,
+recomputed, not copied; the ``ignored`` want_see targets likewise from the IGNORED and
+SERVED events (each node's first reason, less those that ever gave points). What no sample holds (cycles, wall time, the scene's lower bound,
 ``neck run``'s fault counters) comes from the END run description. A recording cut short
 (a killed run) replays up to its last whole chunk, with ``complete`` false and the end at
 its last sample.
@@ -74,6 +75,8 @@ def _attention(rec: Recording, start: Mapping[str, Any], end: Mapping[str, Any] 
     metrics.start(t0)
     joints: JointSample | None = None
     last_t = t0
+    ignored: dict[str, dict[str, str]] = {}     # node -> first entry
+    served: set[str] = set()
     for r in rec.records:
         if isinstance(r, JointSample):
             joints = r
@@ -84,6 +87,11 @@ def _attention(rec: Recording, start: Mapping[str, Any], end: Mapping[str, Any] 
             vpan, vtilt = (joints.velocity[joints.names.index(n)] for n in ("pan", "tilt"))
             metrics.sample(r.t, pan, tilt, vpan, vtilt, r.ids, r.xyz)
             last_t = r.t
+        elif isinstance(r, Event) and r.kind == "ignored":
+            ignored.setdefault(r.ids[0], {"node": r.ids[0], "type": str(r.info.get("type", "")),
+                                          "reason": r.detail})
+        elif isinstance(r, Event) and r.kind == "served":
+            served.add(r.ids[0])
         elif isinstance(r, Event):
             _event(metrics, r)
     complete = end is not None and not rec.info.truncated
@@ -98,7 +106,8 @@ def _attention(rec: Recording, start: Mapping[str, Any], end: Mapping[str, Any] 
     result = RunResult(
         start["scenario"], start["policy"], end.get("duration_s", t_end - t0), report,
         end.get("wall_s", math.nan), end.get("cycles", 0), start["seed"], start["tick_s"],
-        start["dwell_s"], start["moving"], dict(end.get("extra", {})))
+        start["dwell_s"], start["moving"], dict(end.get("extra", {})),
+        [e for node, e in sorted(ignored.items()) if node not in served])
     return Replay(result.summary(), complete, report, notes, t0)
 
 

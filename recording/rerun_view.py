@@ -158,7 +158,8 @@ class RerunView:
                 labels=[i.name for i in items]))
         elif isinstance(record, Event):
             text = f"{record.kind} {' '.join(record.ids)} {record.detail}".strip()
-            level = "WARN" if record.kind in ("watchdog", "fault", "unreachable") else "INFO"
+            level = "WARN" if record.kind in ("watchdog", "fault", "unreachable",
+                                                   "ignored") else "INFO"
             self._log("events", rr.TextLog(text, level=level))
         elif isinstance(record, RunInfo):
             self._log("events", rr.TextLog(f"run {record.phase}", level="INFO"))

@@ -2,8 +2,9 @@
 
 :class:`ServerListener` names every event (points added and removed, samples, fixations,
 moves commanded and their predicted arrivals, dwells, attend events, points going out of
-reach and back, watchdog reports, faults); :func:`emit` is the one way
-the server calls them, on the server's thread. The server's ``listeners`` list is the
+reach and back, watchdog reports, faults, ``want_see`` targets ignored and served);
+:func:`emit` is the one way they are called: the server's hooks on the server's thread,
+the two of :class:`attention.ignored.IgnoredTargets` on the thread that changed the graph. The server's ``listeners`` list is the
 registry: a listener appended mid-run hears the next event.
 """
 
@@ -39,6 +40,13 @@ class ServerListener:
     def on_dwell_end(self, t: float, credited: bool) -> None:
         """The dwell ended; ``credited``: the readings showed the head in place."""
     def on_watchdog(self, goal: tuple[float, float], state: Any, t: float) -> None: ...
+    def on_ignored(self, node: str, node_type: str, reason: str, t: float) -> None:
+        """A ``want_see`` target gives no point: ``reason`` starts with "unknown type" or
+        "no transform to the robot" (called when it becomes ignored or its reason changes;
+        on the thread that changed the graph)."""
+    def on_served(self, node: str, t: float) -> None:
+        """A ``want_see`` target gives points: the first time, and again after being
+        ignored (on the thread that changed the graph)."""
     def on_fault(self, kind: str, info: dict, t: float) -> None:
         """``kind``: "comm" (a failed transaction), "restored", "alert", "recovered",
         "blocked" (points blocked behind a stop the head met, after an overload or

@@ -117,7 +117,8 @@ class Simulation:
             self.pump = scenario.tick_hook(self.graph, self.t0)
             self.clients = make_clients(self.graph, server, clock=self.clock,
                                         points=scenario.client_points)
-            self.ignored = IgnoredTargets(self.graph, list(CLIENTS))
+            self.ignored = IgnoredTargets(self.graph, list(CLIENTS),
+                                          listeners=server.listeners, clock=self.clock)
             server.tick_hooks.append(self.pump)
             server.tick_hooks.extend(hooks)
         except BaseException:
