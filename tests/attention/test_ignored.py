@@ -15,8 +15,11 @@ else:  # Python 3.10: the backport (a dependency there)
 from attention.ignored import NO_TRANSFORM, UNKNOWN_TYPE, IgnoredTargets
 from attention.trials.scenario_file import bundled_scenarios, parse_scenario
 from attention.trials.simulate import simulate
+from attention.server import ServerListener
 from kg import Graph
 from neck_cli.main import main
+from neck_driver.clock import SimClock
+from system_rig import scene
 
 
 def scene_with_strays() -> dict:
@@ -71,3 +74,60 @@ def test_neck_simulate_json_lists_ignored(tmp_path, capsys):
     assert {e["node"] for e in out["ignored"]} == {"door1", "bob", "lost"}
     assert main(["simulate", str(path), "--duration", "3"]) == 0
     assert "door1" in capsys.readouterr().out
+
+
+class Heard(ServerListener):
+    """What the ignored-target hooks said, in order."""
+
+    def __init__(self) -> None:
+        self.heard: list[tuple] = []
+
+    def on_ignored(self, node, node_type, reason, t):
+        self.heard.append(("ignored", node, node_type, reason, t))
+
+    def on_served(self, node, t):
+        self.heard.append(("served", node, t))
+
+
+def test_the_listeners_hear_a_target_ignored_and_served():
+    clock = SimClock()
+    heard = Heard()
+    g = Graph()
+    g.add_node("robot", "robot")
+    g.add_node("t1", "table")
+    g.add_edge("robot", "t1", "want_see")
+    watch = IgnoredTargets(g, ["table"], listeners=[heard], clock=clock)
+    assert [h[:3] for h in heard.heard] == [("ignored", "t1", "table")]
+    assert heard.heard[0][3].startswith(NO_TRANSFORM) and heard.heard[0][4] == 0.0
+    clock.advance(1.5)
+    g.set_transform("robot", "t1", xyz=(1.0, 0.0, 0.0))
+    assert heard.heard[1] == ("served", "t1", 1.5)
+    # A target served from the start is served once, however many transforms go by.
+    g.add_node("t2", "table")
+    g.set_transform("robot", "t2", xyz=(1.0, 1.0, 0.0))
+    g.add_edge("robot", "t2", "want_see")
+    g.set_transform("robot", "t2", xyz=(1.0, 2.0, 0.0))
+    assert heard.heard[2:] == [("served", "t2", 1.5)]
+    # The same reason again is no news; a new one is.
+    g.add_node("d", "door")
+    g.add_edge("robot", "d", "want_see")
+    g.set_transform("robot", "t1", xyz=(2.0, 0.0, 0.0))
+    kinds = [(h[0], h[1], h[2]) for h in heard.heard[3:]]
+    assert kinds == [("ignored", "d", "door")] and heard.heard[3][3].startswith(UNKNOWN_TYPE)
+    watch.close()
+
+
+def test_a_system_tells_its_listeners_of_ignored_targets(sim_head):
+    from attention import AttentionSystem
+
+    neck, _, clock = sim_head()
+    heard = Heard()
+    graph = scene().build_graph()
+    graph.add_node("door1", "door")
+    graph.add_edge("robot", "door1", "want_see")
+    system = AttentionSystem(graph, neck, clock=clock, listeners=[heard], rest=None)
+    summary = system.run(1.0)
+    ignored = [h for h in heard.heard if h[0] == "ignored"]
+    assert [h[1:3] for h in ignored] == [("door1", "door")]
+    assert summary["ignored"] == [{"node": "door1", "type": "door", "reason": ignored[0][3]}]
+    assert [h[1] for h in heard.heard if h[0] == "served"] == ["t1"]
