@@ -6,6 +6,7 @@ the emulated head with ``want_see`` edges and sends it bad input.
 
 from __future__ import annotations
 
+import json
 import math
 import time
 
@@ -83,6 +84,44 @@ def test_an_observer_reads_the_head_as_rmw_zenoh_writes_it(side, ros_router, tmp
         assert decoded["robot/attention/markers/"].markers
     # Closing the node took it off the graph.
     assert observer.next(lambda m: m.get("token") == node["token"] and not m["alive"])
+
+
+def test_ignored_want_see_targets_are_events_on_the_topic(side, ros_router):
+    from attention.ignored import NO_TRANSFORM, UNKNOWN_TYPE
+
+    observer = side("ros_side.py", "observe", ros_router)
+    graph = _head_graph()
+    graph.add_edge("robot", "left", "want_see")
+    with Neck.connect("fake://ros-ignored") as neck, \
+            Ros2Node("neck", "/robot", connect=[f"tcp/127.0.0.1:{ros_router}"]) as ros:
+        Event = idl.idl_class(ros.ty.store, "neck_msgs/msg/AttentionEvent")
+        IGNORED = ros.ty.cls("neck_msgs/msg/AttentionEvent").IGNORED
+        with AttentionSystem(graph, neck, dwell=0.2, rest=None,
+                             listeners=[ros.attention_listener(neck.config)]) as system:
+            observer.next(lambda m: "/%robot%attention%events/" in m.get("token", ""))
+            # Asked for while the head runs: a door (no client) and a table with no frame.
+            with graph.transaction():
+                graph.add_node("door1", "door")
+                graph.set_transform("robot", "door1", xyz=(2.0, 0.0, 0.0))
+                graph.add_node("lost", "table")
+                graph.add_edge("robot", "door1", "want_see")
+                graph.add_edge("robot", "lost", "want_see")
+
+            def ignored(node):
+                def match(m):
+                    if "0/robot/attention/events/" not in m.get("key", ""):
+                        return False
+                    e = Event.deserialize(bytes.fromhex(m["payload"]))
+                    return e.kind == IGNORED and list(e.ids) == [node]
+                return Event.deserialize(bytes.fromhex(observer.next(match, 15)["payload"]))
+
+            door, lost = ignored("door1"), ignored("lost")
+            assert door.detail.startswith(UNKNOWN_TYPE) and json.loads(door.info) == {
+                "type": "door"}
+            assert lost.detail.startswith(NO_TRANSFORM) and json.loads(lost.info) == {
+                "type": "table"}
+        by = {e["node"]: e for e in system.summary()["ignored"]}
+        assert by["door1"]["reason"] == door.detail and by["lost"]["reason"] == lost.detail
 
 
 def test_a_late_subscriber_gets_tf_static_from_the_advanced_publishers_cache(side, ros_router):
