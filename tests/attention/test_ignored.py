@@ -12,14 +12,15 @@ if sys.version_info >= (3, 11):
 else:  # Python 3.10: the backport (a dependency there)
     import tomli as tomllib
 
+from system_rig import scene  # on sys.path: conftest.py
+
 from attention.ignored import NO_TRANSFORM, UNKNOWN_TYPE, IgnoredTargets
+from attention.server import ServerListener
 from attention.trials.scenario_file import bundled_scenarios, parse_scenario
 from attention.trials.simulate import simulate
-from attention.server import ServerListener
 from kg import Graph
 from neck_cli.main import main
 from neck_driver.clock import SimClock
-from system_rig import scene
 
 
 def scene_with_strays() -> dict:
