@@ -4,8 +4,9 @@
 :class:`attention.metrics.Metrics` built from the recorded head configuration - the same
 calls, with the same floats, that the run's own metrics got - so the numbers are the run's,
 recomputed, not copied; the ``ignored`` want_see targets likewise from the IGNORED and
-SERVED events (each node's first reason, less those that ever gave points). What no sample holds (cycles, wall time, the scene's lower bound,
-``neck run``'s fault counters) comes from the END run description. A recording cut short
+SERVED events (each node's first reason, less those that ever gave points). What no
+sample holds (cycles, wall time, the scene's lower bound, ``neck run``'s fault counters)
+comes from the END run description. A recording cut short
 (a killed run) replays up to its last whole chunk, with ``complete`` false and the end at
 its last sample.
 
@@ -88,7 +89,8 @@ def _attention(rec: Recording, start: Mapping[str, Any], end: Mapping[str, Any] 
             metrics.sample(r.t, pan, tilt, vpan, vtilt, r.ids, r.xyz)
             last_t = r.t
         elif isinstance(r, Event) and r.kind == "ignored":
-            ignored.setdefault(r.ids[0], {"node": r.ids[0], "type": str(r.info.get("type", "")),
+            ignored.setdefault(r.ids[0], {"node": r.ids[0],
+                                          "type": str(r.info.get("type", "")),
                                           "reason": r.detail})
         elif isinstance(r, Event) and r.kind == "served":
             served.add(r.ids[0])

@@ -4,8 +4,9 @@
 moves commanded and their predicted arrivals, dwells, attend events, points going out of
 reach and back, watchdog reports, faults, ``want_see`` targets ignored and served);
 :func:`emit` is the one way they are called: the server's hooks on the server's thread,
-the two of :class:`attention.ignored.IgnoredTargets` on the thread that changed the graph. The server's ``listeners`` list is the
-registry: a listener appended mid-run hears the next event.
+the two of :class:`attention.ignored.IgnoredTargets` on the thread that changed the graph.
+The server's ``listeners`` list is the registry: a listener appended mid-run hears the
+next event.
 """
 
 from __future__ import annotations
