@@ -9,7 +9,7 @@ uint8 FAULT=6                   # detail: the fault's kind; info: its details (J
 uint8 REACHABLE=7               # ids[0], reported unreachable, is in reach again
 uint8 DWELL=8                   # the head arrived for ids and dwells on them
 uint8 DWELL_END=9               # the dwell ended; detail: "credited" or "not credited"
-uint8 IGNORED=10                # want_see target ids[0] gives no point; detail: why; info: JSON {"type": ...}
+uint8 IGNORED=10                # want_see target ids[0] gives no point; detail: why; info: {"type"}
 uint8 SERVED=11                 # want_see target ids[0] gives points (first, or after IGNORED)
 std_msgs/Header header
 float64 t                       # the run's clock (s); the stamp is t in ns
