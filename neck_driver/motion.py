@@ -48,6 +48,8 @@ MOVE_LENGTH = MOVE_BLOCK.size         # 12 bytes, 108..119
 PROFILE_MAX = 32767                   # Profile Acceleration / Velocity range
 SEEN_MOVING_S = 0.5                   # a state() read this recent that saw motion counts
 HOLD_MIN_S = 2.0                      # a time-based hold brings a joint back no faster
+SETTLE_S = 0.5                        # a horn may still creep this long after its arrival
+CONTROL_PERIOD_S = 0.001              # the servo samples its state this often (at most)
 
 
 class MotionPlanner:
@@ -160,9 +162,13 @@ class MotionPlanner:
                 raise TorqueOff(f"torque is off on the {name} servo (ID {j.cfg.id}); nothing "
                                 f"was sent", servo_id=j.cfg.id, joint=name)
         now = self._clock.now()
+        fresh: dict[str, tuple[float, float, bool]] = {}
+        spread: dict[str, float] = {}
+        if self.mode == prof.TIME_BASED and any(self._may_move(n, now) for n in self._joints):
+            now = self._read_fresh(fresh, spread)
         start, goal, sign, dist, speed = {}, {}, {}, {}, {}
         for n, j in self._joints.items():
-            x, v, moving = self.present(n, now)
+            x, v, moving = fresh[n] if fresh else self.present(n, now)
             g = goal_ticks(j, targets[n])
             if not moving:
                 x = float(round(x))  # at rest the plan counts whole ticks
@@ -170,7 +176,7 @@ class MotionPlanner:
             start[n], goal[n], dist[n] = x, g, abs(g - x)
             if moving:
                 speed[n] = u
-        plan = plan_moves(self.mode, self._caps, dist, speed, velocity, duration)
+        plan = plan_moves(self.mode, self._caps, dist, speed, velocity, duration, spread)
         regs = plan.registers
         top = prof.TIME_REGISTER_MAX if self.mode == prof.TIME_BASED else PROFILE_MAX
         for n, (a, v) in regs.items():
@@ -192,6 +198,36 @@ class MotionPlanner:
         self._watchdog.note_traffic(now)
         self._arrival = now + plan.arrival_ms / 1000.0
         return self._arrival
+
+    def _may_move(self, name: str, now: float) -> bool:
+        """Whether joint ``name`` may still be moving at ``now``: predicted moving, or its
+        last motion ended less than ``SETTLE_S`` ago and no read has seen it at rest."""
+        m = self._motion[name]
+        return self.present(name, now)[2] or (
+            m.moves and now < m.end + self._joints[name].cfg.timing_excess_s + SETTLE_S)
+
+    def _read_fresh(self, fresh: dict[str, tuple[float, float, bool]],
+                    spread: dict[str, float]) -> float:
+        """Read both joints before a time-based goal that may reach them moving: the servo
+        re-plans from where its horn is, and takes the acceleration from the distance it sees
+        (``docs/design.md``, Driver: time-based goals sent mid-move). Fills ``fresh`` with
+        each joint's (position, velocity, moving) to plan from - the prediction when the
+        read agrees with it to the encoder's resolution, else the read - and ``spread`` with
+        how far (ticks) the horn may be from that position when the goal arrives. Returns
+        the clock time after the read."""
+        t0 = self._clock.now()
+        st = self.read_state()
+        now = self._clock.now()
+        late = 2.0 * (now - t0) + CONTROL_PERIOD_S   # the goal lands after the sample
+        for n in self._joints:
+            pos, v_read = float(st.joint(n).ticks), self._seen[n][2]
+            x, v, moving = self.present(n, now)
+            if not (abs(x - pos) <= 0.5 + 1e-6
+                    and abs(v - v_read) <= 0.5 * tr.TICKS_PER_S_PER_VELOCITY_UNIT + 1e-6):
+                x, v, moving = pos, v_read, v_read != 0.0
+            fresh[n] = (x, v, moving)
+            spread[n] = 0.5 + abs(v) * late
+        return now
 
     def predict(self, from_pose: Sequence[float], to_pose: Sequence[float],
                 velocity: float | None) -> float:

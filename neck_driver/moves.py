@@ -160,12 +160,14 @@ class MovePlan:
 
 def plan(mode: str, caps: dict[str, JointCaps], dist: dict[str, float],
          speed: dict[str, float] | None = None, velocity: float | None = None,
-         duration: float | None = None) -> MovePlan:
+         duration: float | None = None, spread: dict[str, float] | None = None) -> MovePlan:
     """Plan a move of every joint in ``caps`` to a goal ``dist[n]`` ticks away.
 
     ``speed`` holds the present velocity towards its goal (tick/s, negative = away from it)
     of each joint still moving; joints not in it are at rest, and their distance counts in
-    whole ticks. With no moving joint this is ``plan_move`` exactly.
+    whole ticks. With no moving joint this is ``plan_move`` exactly. ``spread`` says how far
+    (ticks) a moving joint's horn may be from where ``dist`` counts from: a time-based
+    profile then brakes at max_acceleration even if the servo sees the goal that much closer.
     """
     if not speed:
         whole = {n: int(round(dist[n])) for n in caps}
@@ -176,7 +178,8 @@ def plan(mode: str, caps: dict[str, JointCaps], dist: dict[str, float],
     regs: Registers = {}
     shapes: dict[str, tr.Shape] = {}
     for n, u in speed.items():
-        regs[n], shapes[n] = _moving(mode, caps[n], float(dist[n]), u, velocity, duration)
+        regs[n], shapes[n] = _moving(mode, caps[n], float(dist[n]), u, velocity, duration,
+                                     (spread or {}).get(n, 0.0))
     rest = {n: c for n, c in caps.items() if n not in speed}
     if rest:
         whole = {n: int(round(dist[n])) for n in rest}
@@ -206,15 +209,18 @@ def _rest_shape(mode: str, c: JointCaps, d: int, reg: tuple[int, int]) -> tr.Sha
 
 
 def _moving(mode: str, c: JointCaps, d: float, u: float, velocity: float | None,
-            duration: float | None) -> tuple[tuple[int, int], tr.Shape]:
+            duration: float | None, spread: float = 0.0) -> tuple[tuple[int, int], tr.Shape]:
     """Registers and motion of a joint moving at ``u`` tick/s towards a goal ``d`` ticks away:
-    full acceleration, the peak speed asked for (or that meets ``duration``)."""
+    full acceleration, the peak speed asked for (or that meets ``duration``). Time-based,
+    the acceleration is the servo's D / ((t3 - t1) t1) for the distance D it sees: it is
+    planned for D = d - ``spread``, so no horn within ``spread`` of ``d`` brakes softer."""
     vel = velocity or c.max_velocity
     if mode == prof.TIME_BASED:
         a_t = c.max_acceleration / RAD_PER_TICK / 1e6          # tick/ms^2
+        near = max(d - spread, 0.0)
 
         def make(peak_rad_s: float):
-            t1, t3 = _time_registers(c, d, a_t, peak_rad_s / RAD_PER_TICK / 1000.0)
+            t1, t3 = _time_registers(c, d, a_t, peak_rad_s / RAD_PER_TICK / 1000.0, near)
             return (t1, t3), tr.register_shape(mode, d, u, t3, t1, velocity_limit=c.v_cap)
     else:
         def make(peak_rad_s: float):
@@ -252,14 +258,17 @@ def _moving(mode: str, c: JointCaps, d: float, u: float, velocity: float | None,
     return best[1], best[2]
 
 
-def _time_registers(c: JointCaps, d: float, a_t: float, peak_t: float) -> tuple[int, int]:
+def _time_registers(c: JointCaps, d: float, a_t: float, peak_t: float,
+                    near: float | None = None) -> tuple[int, int]:
     """Time-based (t1, t3) in ms for a joint ``d`` ticks from its goal, whose derived
-    acceleration d / ((t3 - t1) t1) is ``a_t`` tick/ms^2 rounded up (never softer) and peak
-    d / (t3 - t1) at most ``peak_t`` tick/ms (1 % slack for the whole milliseconds)."""
-    need = d / a_t                     # (t3 - t1) * t1 in ms^2 at exactly a_t
+    acceleration near / ((t3 - t1) t1) is ``a_t`` tick/ms^2 rounded up (never softer) and peak
+    d / (t3 - t1) at most ``peak_t`` tick/ms (1 % slack for the whole milliseconds).
+    ``near`` (default ``d``) is the closest the servo may see the goal."""
+    need = (d if near is None else near) / a_t   # (t3 - t1) * t1 in ms^2 at exactly a_t
     if need < 1.0:
-        # A few thousandths of a tick away: no whole-ms profile brakes that hard. t1 = 0 is
-        # the rectangular profile (the servo stops at once and creeps the rest of the way).
+        # A few thousandths of a tick away (or maybe, as the servo sees it): no whole-ms
+        # profile brakes that hard. t1 = 0 is the rectangular profile (the servo stops at
+        # once and creeps the rest of the way).
         return 0, max(1, min(prof.TIME_REGISTER_MAX, math.ceil(d / peak_t - 1e-9)))
     top = max(1, math.floor(min(math.sqrt(need), peak_t / a_t) + 1e-9))
     best = None

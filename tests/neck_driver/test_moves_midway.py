@@ -82,9 +82,15 @@ def _run(emulated, cfg, goals, times, *, velocity=None, durations=None, start=No
                 assert len(fake.history) == n, "a refused move sent something"
                 continue
             accepted.append(goal)
-            # one Sync Write, no read: a mid-move command costs no extra round trip
-            assert [h.instruction.instruction for h in list(fake.history)[n:]] == \
-                [p.SYNC_WRITE]
+            sent = [h.instruction.instruction for h in list(fake.history)[n:]]
+            if cfg.bus.profile == "velocity":
+                # one Sync Write, no read: a mid-move command costs no extra round trip
+                assert sent == [p.SYNC_WRITE]
+            else:
+                # time-based: one state read first while a joint may move (the servo plans
+                # from where its horn is), at rest none
+                assert sent in ([p.SYNC_WRITE], [p.FAST_SYNC_READ, p.SYNC_WRITE],
+                                [p.SYNC_READ, p.SYNC_WRITE])
         _sample(neck, clock, max(arrival, clock.now()) + 0.5, trace, step)
         emulated_arrival = max(fake.servo(i).arrival_time for i in (1, 2))
         _sample(neck, clock, max(arrival, emulated_arrival) + 0.3, trace, step)
@@ -221,17 +227,14 @@ def test_at_rest_moves_are_still_synchronised(emulated, slack):
             fake.servo(1).get(Reg.PROFILE_ACCELERATION)
 
 
-def test_a_time_based_reversal_sent_to_a_lagging_horn_stays_in_range(emulated, slack, request):
+def test_a_time_based_reversal_sent_to_a_lagging_horn_stays_in_range(emulated, slack):
     # Found by the random test below on the motor model: tilt runs down at 1.9 rad/s when
     # it is sent back up 64 ticks from where the host's plan puts it - 7 ticks from where
     # the lagging horn is. A time-based profile takes its acceleration from the distance
-    # the servo sees, so it brakes about nine times too gently and swings to -2.53 rad,
-    # far past its -1.3 limit. The velocity-based profile keeps its acceleration.
-    if not slack.exact_replan:
-        request.applymarker(pytest.mark.xfail(
-            strict=True, reason="bug: a time-based goal sent mid-move to a lagging horn can "
-                                "swing it past its limits (the driver plans from its own "
-                                "estimate)"))
+    # the servo sees: planned from the host's estimate it brakes about nine times too
+    # gently and swings to -2.53 rad, far past its -1.3 limit. Planned from a fresh read
+    # of the horn (the driver's rule for time-based goals that may reach a joint moving),
+    # it stays in range.
     goals = [(0.885, 0.30174913548574334), (0.3394015285736107, -0.4543509780838927),
              (0.0, -0.08380274707728574)]
     cfg = _cfg("time")
