@@ -31,6 +31,7 @@ from neck_driver import trajectory as tr
 from neck_driver.config import default_config
 from neck_driver.control_table import Reg
 from neck_driver.errors import LimitError
+from neck_driver.fake import EmulatedServo
 from neck_driver.fake.motion import plan as emulated_plan
 from neck_driver.neck import Neck
 from neck_driver.units import RAD_PER_TICK
@@ -229,9 +230,9 @@ def test_at_rest_moves_are_still_synchronised(emulated, slack):
 
 def test_a_time_based_reversal_sent_to_a_lagging_horn_stays_in_range(emulated, slack):
     # Found by the random test below on the motor model: tilt runs down at 1.9 rad/s when
-    # it is sent back up 64 ticks from where the host's plan puts it - 7 ticks from where
+    # it is sent back up 80 ticks from where the host's plan puts it - 7 ticks from where
     # the lagging horn is. A time-based profile takes its acceleration from the distance
-    # the servo sees: planned from the host's estimate it brakes about nine times too
+    # the servo sees: planned from the host's estimate it brakes about eleven times too
     # gently and swings to -2.53 rad, far past its -1.3 limit. Planned from a fresh read
     # of the horn (the driver's rule for time-based goals that may reach a joint moving),
     # it stays in range.
@@ -274,8 +275,6 @@ def _poses(cfg):
     return st.tuples(st.floats(cfg.pan.min, cfg.pan.max), st.floats(cfg.tilt.min, cfg.tilt.max))
 
 
-@pytest.mark.ideal_only("on motor it finds the time-based swing above (xfail there); "
-                        "shrinking it takes minutes")
 @settings(max_examples=80, deadline=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(data=st.data(), profile=st.sampled_from(["velocity", "time"]))
@@ -302,3 +301,69 @@ def test_random_goals_sent_mid_move_never_overshoot(emulated, data, profile, sla
         emulated, cfg, goals, times, velocity=velocity, durations=durations, step=0.005,
         poll=poll)
     _check(cfg, trace, start, accepted, arrival, emulated_arrival, final, ARRIVAL_TOL, slack)
+
+
+# -- random goals at the limits, on the motor model: the horn never leaves them -------------
+
+HORN_TOL_TICKS = 2    # Present Position is whole ticks (measured: the horn stays >= 3.6 inside)
+
+
+def _limit_goal(joint):
+    lo, hi = joint.min, joint.max
+    return st.one_of(st.sampled_from([lo, hi, lo + 0.02, hi - 0.02]), st.floats(lo, hi))
+
+
+@pytest.mark.ideal_only("builds its own motor-model servos")
+@settings(max_examples=40, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(data=st.data(), profile=st.sampled_from(["time", "time", "velocity"]))
+def test_goals_at_the_limits_sent_mid_move_keep_a_lagging_horn_in_range(emulated, data,
+                                                                         profile):
+    # XL430s with the camera load on the motor model: the horn lags its profile by tens of
+    # ticks at speed. Each goal after the first lands while the head still moves (at a
+    # random time): at or near a limit, or a reversal to just behind where the horn is (the
+    # servo then sees the goal closer than the host's plan). The emulator's own Present
+    # Position, sampled every 5 ms, must stay within each joint's limits but for
+    # HORN_TOL_TICKS.
+    cfg = _cfg(profile)
+    first = data.draw(st.tuples(_limit_goal(cfg.pan), _limit_goal(cfg.tilt)), label="first")
+    later = data.draw(st.lists(st.tuples(st.floats(0.05, 0.9),
+                                         st.one_of(st.none(), st.floats(0.0, 0.15)),
+                                         _limit_goal(cfg.pan), _limit_goal(cfg.tilt)),
+                               min_size=1, max_size=2),
+                      label="later (gap s, reversal rad or None, limit goals)")
+    servos = [EmulatedServo(i, dynamics="motor", load="camera") for i in (1, 2)]
+    url, fake, clock = emulated(servos)
+    seen = {n: [math.inf, -math.inf] for n in ("pan", "tilt")}
+
+    def horn(n):
+        j = cfg.joint(n)
+        s = fake.servo(j.id)
+        return (j.units.to_rad(s.get(Reg.PRESENT_POSITION)),
+                j.units.velocity(s.get(Reg.PRESENT_VELOCITY)))
+
+    def sample(until):
+        while clock.now() < until:
+            for n in seen:
+                x = horn(n)[0]
+                seen[n] = [min(seen[n][0], x), max(seen[n][1], x)]
+            clock.advance(0.005)
+
+    with Neck.connect(url, cfg, clock=clock) as neck:
+        arrival = neck.move_to(*first)
+        for gap, back, *at_limits in later:
+            sample(clock.now() + gap)
+            goal = list(at_limits)
+            if back is not None:
+                for k, n in enumerate(("pan", "tilt")):
+                    x, v = horn(n)
+                    j = cfg.joint(n)
+                    goal[k] = min(max(x - math.copysign(back, v), j.min), j.max)
+            note(f"at {clock.now():.3f} s: goal {goal}")
+            arrival = neck.move_to(*goal)
+        sample(max(arrival, clock.now()) + 0.5)
+    for n, (low, high) in seen.items():
+        j = cfg.joint(n)
+        tol = HORN_TOL_TICKS * RAD_PER_TICK
+        assert j.min - tol <= low and high <= j.max + tol, \
+            f"{n} left its limits [{j.min}, {j.max}]: reached [{low:.4f}, {high:.4f}]"
