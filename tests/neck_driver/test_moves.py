@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 from neck_driver import moves as m
 from neck_driver import profile as pr
 from neck_driver.errors import LimitError
+from neck_driver.units import RAD_PER_TICK
 
 pytestmark = pytest.mark.ideal_only("builds no servo")
 
@@ -58,3 +59,18 @@ def test_timing_excess_is_added_only_to_joints_that_move():
     assert t_ms == pytest.approx(pr.velocity_profile_ms(500, 83, 21))
     _, t_ms = m.plan_move("velocity", caps, {"pan": 500, "tilt": 0})
     assert t_ms == pytest.approx(pr.velocity_profile_ms(500, 83, 21) + 100.0)
+
+
+@given(d=st.floats(0.0, 2000.0), spread=st.floats(0.0, 50.0), u=st.floats(-1300.0, 1300.0))
+def test_a_time_based_moving_joint_brakes_hard_enough_wherever_the_horn_is_within_spread(
+        d, spread, u):
+    # The servo derives a = D / ((t3 - t1) t1) from the distance D it sees; any D within
+    # ``spread`` of the planned one gives max_acceleration or more (t1 = 0: a dead stop).
+    c = SAME["tilt"]
+    plan = m.plan("time", {"tilt": c}, {"tilt": d}, {"tilt": u}, spread={"tilt": spread})
+    t1, t3 = plan.registers["tilt"]
+    a_max = c.max_acceleration / RAD_PER_TICK / 1e6          # tick/ms^2
+    assert 0 <= t1 <= t3 // 2 + 1 and t3 >= 1
+    for seen in (d - spread, d, d + spread):
+        if t1 and seen > 0:
+            assert seen / ((t3 - t1) * t1) >= a_max * (1 - 1e-9)

@@ -244,6 +244,22 @@ def test_a_time_based_reversal_sent_to_a_lagging_horn_stays_in_range(emulated, s
     _check(cfg, trace, start, accepted, arrival, emulated_arrival, final, ARRIVAL_TOL, slack)
 
 
+def test_a_time_based_goal_reads_the_joints_first_only_while_they_may_move(emulated):
+    url, fake, clock = emulated()
+    with Neck.connect(url, _cfg("time"), clock=clock) as neck:
+        neck.move_to(1.0, 0.3)
+        clock.advance(0.3)
+        n = len(fake.history)
+        neck.move_to(0.2, -0.3)
+        sent = [h.instruction.instruction for h in list(fake.history)[n:]]
+        assert sent[-1] == p.SYNC_WRITE and len(sent) == 2
+        assert sent[0] in (p.FAST_SYNC_READ, p.SYNC_READ)
+        neck.wait()
+        n = len(fake.history)
+        neck.move_to(0.5, 0.0)   # seen at rest: planned from rest, nothing read
+        assert [h.instruction.instruction for h in list(fake.history)[n:]] == [p.SYNC_WRITE]
+
+
 # -- the driver's model of a re-planned profile, against the emulator's -------------------
 
 @settings(max_examples=300, deadline=None)
