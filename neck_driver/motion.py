@@ -28,8 +28,8 @@ from .errors import (
     decode_hardware_error,
 )
 from .joints import Joint, check_target, goal_ticks
+from .moves import MovePlan, plan_move
 from .moves import plan as plan_moves
-from .moves import plan_move
 from .state import (
     STATE_ADDRESS,
     STATE_HEAD,
@@ -165,18 +165,10 @@ class MotionPlanner:
         fresh: dict[str, tuple[float, float, bool]] = {}
         spread: dict[str, float] = {}
         if self.mode == prof.TIME_BASED and any(self._may_move(n, now) for n in self._joints):
+            # Refused on the prediction before anything is sent; then planned from the read.
+            self._plan(targets, now, fresh, spread, velocity, duration)
             now = self._read_fresh(fresh, spread)
-        start, goal, sign, dist, speed = {}, {}, {}, {}, {}
-        for n, j in self._joints.items():
-            x, v, moving = fresh[n] if fresh else self.present(n, now)
-            g = goal_ticks(j, targets[n])
-            if not moving:
-                x = float(round(x))  # at rest the plan counts whole ticks
-            sign[n], u = tr.heading(x, g, v)
-            start[n], goal[n], dist[n] = x, g, abs(g - x)
-            if moving:
-                speed[n] = u
-        plan = plan_moves(self.mode, self._caps, dist, speed, velocity, duration, spread)
+        start, goal, sign, plan = self._plan(targets, now, fresh, spread, velocity, duration)
         regs = plan.registers
         top = prof.TIME_REGISTER_MAX if self.mode == prof.TIME_BASED else PROFILE_MAX
         for n, (a, v) in regs.items():
@@ -198,6 +190,29 @@ class MotionPlanner:
         self._watchdog.note_traffic(now)
         self._arrival = now + plan.arrival_ms / 1000.0
         return self._arrival
+
+    def _plan(self, targets: dict[str, float], now: float,
+              fresh: dict[str, tuple[float, float, bool]], spread: dict[str, float],
+              velocity: float | None, duration: float | None
+              ) -> tuple[dict[str, float], dict[str, int], dict[str, int], MovePlan]:
+        """(start, goal, sign, plan) of a move to ``targets`` from the predicted state at
+        ``now``, or from ``fresh`` (position, velocity, moving) where given."""
+        start: dict[str, float] = {}
+        goal: dict[str, int] = {}
+        sign: dict[str, int] = {}
+        dist: dict[str, float] = {}
+        speed: dict[str, float] = {}
+        for n, j in self._joints.items():
+            x, v, moving = fresh[n] if n in fresh else self.present(n, now)
+            g = goal_ticks(j, targets[n])
+            if not moving:
+                x = float(round(x))  # at rest the plan counts whole ticks
+            sign[n], u = tr.heading(x, g, v)
+            start[n], goal[n], dist[n] = x, g, abs(g - x)
+            if moving:
+                speed[n] = u
+        plan = plan_moves(self.mode, self._caps, dist, speed, velocity, duration, spread)
+        return start, goal, sign, plan
 
     def _may_move(self, name: str, now: float) -> bool:
         """Whether joint ``name`` may still be moving at ``now``: predicted moving, or its
