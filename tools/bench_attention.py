@@ -21,10 +21,13 @@ planning time.
    least 0.85 x the oracle and below every dwelling policy's max.
 4. Pursuit: a person pacing across 1.5 m (and 1.2 m) ahead at 1 m/s, each dwelling policy
    with and without pursuit: the tracking error (angle between the camera axis and the
-   person over the dwells). Aim: mean under 0.03 rad at 1.5 m.
+   person over the dwells). Aim: mean under 0.03 rad at 1.5 m. ``--dynamics ideal,motor``
+   runs it on each emulator model (``motor`` carries the ``camera`` load, as the test
+   suites' motor run does).
 
     python tools/bench_attention.py [--json] [--sections scenes,planning,random,pursuit]
         [--duration S] [--jobs N] [--trials N] [--seeds N] [--random-duration S]
+        [--dynamics ideal,motor]
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ import json
 import statistics
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -178,22 +182,34 @@ def random_scenes(seeds: int, duration: float) -> dict:
             "rows": rows, "aims": aims}
 
 
-def pursuit(duration: float) -> dict:
+# The load each model carries in the pursuit section (the test suites' choice).
+PURSUIT_LOAD = {"ideal": None, "motor": "camera"}
+
+
+def pursuit(duration: float, models: Sequence[str] = ("ideal",)) -> dict:
     rows = []
-    for distance in (1.5, 1.2):
-        for policy in DWELLING:
-            r = pursuit_trial(policy, distance=distance, duration=duration)
-            row: dict[str, Any] = {"policy": policy, "distance_m": distance,
-                                   "speed_m_s": 1.0}
-            for key in ("pursuit", "no_pursuit"):
-                t = r[key]["tracking_error_rad"]
-                row[key] = {"mean_rad": None if t is None else round(t["mean"], 4),
-                            "max_rad": None if t is None else round(t["max"], 4),
-                            "max_unattended_s": round(r[key]["max_s"], 3)}
-            rows.append(row)
-    at = [r["pursuit"]["mean_rad"] for r in rows if r["distance_m"] == 1.5]
+    for dynamics in models:
+        for distance in (1.5, 1.2):
+            for policy in DWELLING:
+                rows.append(pursuit_row(policy, distance, duration, dynamics))
+    at = {m: max(r["pursuit"]["mean_rad"] for r in rows
+                 if r["distance_m"] == 1.5 and r["dynamics"] == m) for m in models}
     return {"duration_s": duration, "rows": rows,
-            "aims": {"mean_at_1_5_m_max": max(at), "under_0_03_rad": max(at) < 0.03}}
+            "aims": {"mean_at_1_5_m_max": max(at.values()), "by_dynamics": at,
+                     "under_0_03_rad": max(at.values()) < 0.03}}
+
+
+def pursuit_row(policy: str, distance: float, duration: float, dynamics: str) -> dict:
+    r = pursuit_trial(policy, distance=distance, duration=duration, dynamics=dynamics,
+                      load=PURSUIT_LOAD[dynamics])
+    row: dict[str, Any] = {"policy": policy, "distance_m": distance, "speed_m_s": 1.0,
+                           "dynamics": dynamics}
+    for key in ("pursuit", "no_pursuit"):
+        t = r[key]["tracking_error_rad"]
+        row[key] = {"mean_rad": None if t is None else round(t["mean"], 4),
+                    "max_rad": None if t is None else round(t["max"], 4),
+                    "max_unattended_s": round(r[key]["max_s"], 3)}
+    return row
 
 
 def print_random(rd: dict) -> None:
@@ -220,12 +236,13 @@ def print_random(rd: dict) -> None:
 def print_pursuit(pu: dict) -> None:
     print(f"pursuit: a person pacing across at 1 m/s, {pu['duration_s']:g} s trials; tracking "
           f"error (rad, mean / max over the dwells), max unattended (s)")
-    print(f"  {'policy':<12} {'dist m':>6} {'pursuit':>17} {'max un':>7} "
+    print(f"  {'model':<6} {'policy':<12} {'dist m':>6} {'pursuit':>17} {'max un':>7} "
           f"{'no pursuit':>17} {'max un':>7}")
     for r in pu["rows"]:
         def te(d):
             return "-" if d["mean_rad"] is None else f"{d['mean_rad']:.4f} / {d['max_rad']:.3f}"
-        print(f"  {r['policy']:<12} {r['distance_m']:6.1f} {te(r['pursuit']):>17} "
+        print(f"  {r['dynamics']:<6} {r['policy']:<12} {r['distance_m']:6.1f} "
+              f"{te(r['pursuit']):>17} "
               f"{r['pursuit']['max_unattended_s']:7.2f} {te(r['no_pursuit']):>17} "
               f"{r['no_pursuit']['max_unattended_s']:7.2f}")
     a = pu["aims"]
@@ -245,7 +262,15 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, default=6, help="random scenes (seeds 0..N-1)")
     ap.add_argument("--random-duration", type=float, default=60.0,
                     help="simulated seconds per random-scene and pursuit trial")
+    ap.add_argument("--dynamics", default="ideal",
+                    help="comma-separated emulator models of the pursuit section, of "
+                         f"{', '.join(PURSUIT_LOAD)} (default: ideal)")
     args = ap.parse_args()
+    models = [x.strip() for x in args.dynamics.split(",") if x.strip()]
+    wrong = [x for x in models if x not in PURSUIT_LOAD]
+    if wrong or not models:
+        ap.error(f"--dynamics: unknown {', '.join(wrong) or '(none given)'}; "
+                 f"allowed: {', '.join(PURSUIT_LOAD)}")
     sections = [x.strip() for x in args.sections.split(",") if x.strip()]
     bad = [x for x in sections if x not in SECTIONS]
     if bad or not sections:
@@ -266,7 +291,7 @@ def main() -> int:
         result["random"] = rd = random_scenes(args.seeds, args.random_duration)
         result["aims"]["random"] = rd["aims"]
     if "pursuit" in sections:
-        result["pursuit"] = pu = pursuit(args.random_duration)
+        result["pursuit"] = pu = pursuit(args.random_duration, models)
         result["aims"]["pursuit"] = pu["aims"]
     if args.json:
         print(json.dumps(result))

@@ -18,7 +18,7 @@ from ..server import ServerListener
 from .bounds import lower_bound_reporter
 from .oracle import oracle as exhaustive
 from .random_scenes import random_scene, walking_person_scene
-from .simulate import Simulation, simulate
+from .simulate import Simulation, dynamics_options, simulate
 
 __all__ = ["DWELLING", "AttendCounts", "random_trial", "pursuit_trial"]
 
@@ -68,13 +68,17 @@ def random_trial(seed: int, *, tables: int | tuple[int, int] = (1, 3), persons: 
 
 
 def pursuit_trial(policy: str, *, distance: float = 1.5, speed: float = 1.0,
-                  duration: float = 60.0) -> dict[str, Any]:
+                  duration: float = 60.0, dynamics: str = "ideal",
+                  load: str | None = None) -> dict[str, Any]:
     """A person pacing across ``distance`` m ahead at ``speed`` m/s: the tracking error and
-    max unattended time with pursuit and without."""
+    max unattended time with pursuit and without, both joints on the emulator model
+    ``dynamics`` carrying ``load``."""
     scene = walking_person_scene(distance=distance, speed=speed, duration=duration)
-    out: dict[str, Any] = {"policy": policy, "distance_m": distance, "speed_m_s": speed}
+    out: dict[str, Any] = {"policy": policy, "distance_m": distance, "speed_m_s": speed,
+                           "dynamics": dynamics}
+    servos = dynamics_options(dynamics, load)
     for key, on in (("pursuit", True), ("no_pursuit", False)):
-        r = simulate(scene, policy, pursuit=on)
+        r = simulate(scene, policy, pursuit=on, servo_options=servos)
         out[key] = {"tracking_error_rad": r.report.tracking_error_rad,
                     "max_s": r.report.unattended_s["max"], "wall_s": r.wall_s}
     return out
