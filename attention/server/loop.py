@@ -179,7 +179,7 @@ class AttentionServer:
         (``None``: its reply was lost), what the dwell saw, a sample for the listeners, the
         fovea seen during a fixation."""
         self._intake.drain()
-        self._pursuit.step(now)
+        self._pursuit.step(now, self._reader.latest)
         state = self._reader.sample()
         self._dweller.note(self.clock.now(), state)
         if state is None:

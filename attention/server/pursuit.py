@@ -27,7 +27,7 @@ from ..kinematics import HeadModel
 from ..movetime import MoveTimeModel
 from ..policies import PointView
 from ..sight import sight
-from .head import Head
+from .head import Head, HeadReading
 from .positions import PointPositions
 from .store import PointStore
 
@@ -45,9 +45,13 @@ class Pursuit:
 
     def __init__(self, head: Head, model: HeadModel, move_time: MoveTimeModel,
                  positions: PointPositions, store: PointStore, *, tick: float,
-                 min_rate: float = 0.01, window: float = 0.1, enabled: bool = True):
-        if not (min_rate > 0 and window > 0 and tick > 0):
-            raise ValueError("pursuit tick, min_rate and window must be > 0")
+                 min_rate: float = 0.01, window: float = 0.1, horizon: float = 0.5,
+                 replan: float = 1.0, replan_error: float = 0.005, lag_time: float = 0.5,
+                 lag_window: float = 0.1, max_lag: float = 0.2, enabled: bool = True):
+        if not (min_rate > 0 and window > 0 and tick > 0 and horizon > 0 and replan > 0
+                and replan_error > 0 and lag_time > 0 and lag_window > 0):
+            raise ValueError("pursuit tick, min_rate, window, horizon, replan, replan_error, "
+                             "lag_time and lag_window must be > 0")
         self.tick = float(tick)
         self.head = head
         self.model = model
@@ -55,6 +59,12 @@ class Pursuit:
         self.store = store
         self.min_rate = float(min_rate)
         self.window = float(window)
+        self.horizon = float(horizon)
+        self.replan = float(replan)
+        self.replan_error = float(replan_error)
+        self.lag_time = float(lag_time)
+        self.lag_window = float(lag_window)
+        self.max_lag = float(max_lag)
         self.enabled = bool(enabled)
         self._accel = np.array([move_time.pan_acceleration, move_time.tilt_acceleration])
         # A faster aim is a jump of a frame (a new pose set at once), not motion to follow.
@@ -68,6 +78,13 @@ class Pursuit:
         self._offset = np.zeros(2)
         self._samples: deque[tuple[float, np.ndarray]] = deque()
         self._rate = np.zeros(2)
+        self._lag = np.zeros(2)        # s the measured head runs behind the targets
+        self._lag_num = np.zeros(2)    # the fit of it: mean of error x rate
+        self._lag_den = np.zeros(2)    # and of rate^2
+        self._follow_error = 0.0       # and how far from the path of the plan under way
+        self._sent_at: float | None = None     # the plan under way: when it was sent
+        # and the targets' pose and rate then (the path the plan assumes)
+        self._sent_plan = (np.zeros(2), np.zeros(2))
         self.goals = 0             # goals sent while following (for reports and tests)
 
     @property
@@ -122,6 +139,11 @@ class Pursuit:
         self._active = False
         self._samples.clear()
         self._rate = np.zeros(2)
+        self._lag = np.zeros(2)
+        self._lag_num = np.zeros(2)
+        self._lag_den = np.zeros(2)
+        self._follow_error = 0.0
+        self._sent_at = None
 
     # -- where the targets are --------------------------------------------------
 
@@ -174,19 +196,17 @@ class Pursuit:
         return inside, rate
 
     def goal(self, t: float) -> np.ndarray:
-        """What to send at ``t``: the reference at the next tick plus each joint's braking
-        distance from the targets' rate, within the aim limits.
+        """The goal of a plan sent at ``t``: where the targets will be ``horizon`` s on, less
+        each joint's braking distance from their rate, plus the measured lag, within the aim
+        limits.
 
-        Why the next tick: the goal holds until then, and a joint that re-plans to rest at
-        it every tick, at full acceleration ``a``, keeps the targets' speed ``w`` when it
-        accelerates for half the tick and brakes for the other half - the goal then lies
-        ``w^2 / 2a + w dt + a dt^2 / 4`` ahead of the joint (docs/design.md, "Pursuit")."""
-        dt = self.tick
-        pose, rate = self.reference(t + dt)
+        Why: a joint at the targets' rate w given a goal ``w H - w^2 / 2a`` ahead to reach
+        in H s cruises at w and would start braking w / a before H; the plan is renewed
+        well before then (docs/design.md, "Pursuit")."""
+        pose, rate = self.reference(t + self.horizon)
         a = self._accel
-        # The ripple term fades out for a joint (nearly) at rest, which must not dither.
-        ripple = np.sign(rate) * np.minimum(1.0, np.abs(rate) / (a * dt)) * a * dt * dt / 4.0
-        return np.clip(pose + rate * np.abs(rate) / (2.0 * a) + ripple, self._lo, self._hi)
+        lead = rate * self._lag
+        return np.clip(pose - rate * np.abs(rate) / (2.0 * a) + lead, self._lo, self._hi)
 
     @property
     def ripple_velocity(self) -> float:
@@ -211,9 +231,12 @@ class Pursuit:
 
     # -- every tick -------------------------------------------------------------
 
-    def step(self, now: float) -> None:
-        """This tick's goal, sent to the head (while following; a watch starts following
-        when the fit finds the targets moving)."""
+    def step(self, now: float, reading: HeadReading | None = None) -> None:
+        """This tick's part: refit the targets' rate, and send the head a new plan when the
+        one under way is ``replan`` s old or the rate has changed enough to miss them
+        (while following; a watch starts following when the fit finds the targets moving).
+        ``reading``: the latest measured state, whose offset from the targets' pose at its
+        time is the lag the next plan makes up."""
         if not self._targets:
             return
         version = self.positions.version
@@ -226,14 +249,59 @@ class Pursuit:
             if np.abs(self._rate).max() < self.min_rate:
                 return
             self._active = True
+        if reading is not None:
+            self._track_lag(reading)
+        if not self._replan_due(now):
+            return
         pan, tilt = self.goal(now)
         try:
-            self.head.move_to(float(pan), float(tilt))
+            try:
+                self.head.move_to(float(pan), float(tilt), duration=self.horizon)
+            except LimitError:
+                # Too far to make in the horizon (a first catch-up, a reversal): at the
+                # caps; the next plan takes over from wherever the head then is.
+                self.head.move_to(float(pan), float(tilt))
         except LimitError as exc:
             # Within the aim limits by construction: a refusal is a head file at odds with
             # the model; stop following rather than send it again every tick.
             logger.warning("pursuit goal (%.3f, %.3f) refused: %s", pan, tilt, exc)
             self.stop()
             return
+        self._sent_at, self._sent_plan = now, self.reference(now)
         self.goals += 1
 
+    def _replan_due(self, now: float) -> bool:
+        """The plan under way no longer serves: there is none, the targets have left the
+        path it assumed by ``replan_error``, or it would soon start braking."""
+        if self._sent_at is None:
+            return True
+        pose, rate = self.reference(now)
+        (pose_s, rate_s) = self._sent_plan
+        assumed = pose_s + rate_s * (now - self._sent_at)
+        brake = float(np.max(np.abs(rate_s) / self._accel))
+        return bool(np.abs(pose - assumed).max() > self.replan_error + self._follow_error
+                    or now - self._sent_at >= min(self.replan, self.horizon - brake)
+                    - self.tick - 1e-9)
+
+    def _track_lag(self, s: HeadReading) -> None:
+        """Fit how many seconds the measured head runs behind the targets on each joint
+        (a servo's following error grows with speed), over the readings while it is on
+        them (not on the way there) and the reference moves; and how far it runs from the
+        path of the plan under way (what a new plan costs: the servo re-plans from the
+        measured horn, dropping its following error)."""
+        pose, rate = self.reference(s.timestamp)
+        here = np.array([s.pan.position, s.tilt.position])
+        err = pose - here
+        k = min(1.0, self.tick / self.lag_time)
+        on = (np.abs(err) < self.lag_window) & (np.abs(rate) > self.min_rate)
+        self._lag_num = np.where(on, self._lag_num + k * (err * rate - self._lag_num),
+                                 self._lag_num)
+        self._lag_den = np.where(on, self._lag_den + k * (rate * rate - self._lag_den),
+                                 self._lag_den)
+        safe = np.where(self._lag_den > 0, self._lag_den, 1.0)
+        self._lag = np.clip(np.where(self._lag_den > 0, self._lag_num / safe, 0.0),
+                            0.0, self.max_lag)
+        if self._sent_at is not None:
+            pose_s, rate_s = self._sent_plan
+            off = float(np.abs(pose_s + rate_s * (s.timestamp - self._sent_at) - here).max())
+            self._follow_error += k * (min(off, self.lag_window) - self._follow_error)
