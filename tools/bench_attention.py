@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
 import time
@@ -192,11 +193,15 @@ def pursuit(duration: float, models: Sequence[str] = ("ideal",)) -> dict:
         for distance in (1.5, 1.2):
             for policy in DWELLING:
                 rows.append(pursuit_row(policy, distance, duration, dynamics))
-    at = {m: max(r["pursuit"]["mean_rad"] for r in rows
-                 if r["distance_m"] == 1.5 and r["dynamics"] == m) for m in models}
+    # A model on which no dwell on the person happened has no tracking error: it misses.
+    at = {m: max((math.inf if r["pursuit"]["mean_rad"] is None else r["pursuit"]["mean_rad"])
+                 for r in rows if r["distance_m"] == 1.5 and r["dynamics"] == m)
+          for m in models}
+    worst = max(at.values())
     return {"duration_s": duration, "rows": rows,
-            "aims": {"mean_at_1_5_m_max": max(at.values()), "by_dynamics": at,
-                     "under_0_03_rad": max(at.values()) < 0.03}}
+            "aims": {"mean_at_1_5_m_max": worst if math.isfinite(worst) else None,
+                     "by_dynamics": {m: v if math.isfinite(v) else None for m, v in at.items()},
+                     "under_0_03_rad": worst < 0.03}}
 
 
 def pursuit_row(policy: str, distance: float, duration: float, dynamics: str) -> dict:
@@ -246,8 +251,9 @@ def print_pursuit(pu: dict) -> None:
               f"{r['pursuit']['max_unattended_s']:7.2f} {te(r['no_pursuit']):>17} "
               f"{r['no_pursuit']['max_unattended_s']:7.2f}")
     a = pu["aims"]
-    print(f"  mean at 1.5 m: at most {a['mean_at_1_5_m_max']:.4f} rad "
-          f"({'met' if a['under_0_03_rad'] else 'MISSED'}: < 0.03)")
+    for m, v in a["by_dynamics"].items():
+        print(f"  {m}: mean at 1.5 m at most {'-' if v is None else f'{v:.4f}'} rad "
+              f"({'met' if v is not None and v < 0.03 else 'MISSED'}: < 0.03)")
 
 
 def main() -> int:

@@ -46,12 +46,16 @@ class Pursuit:
     def __init__(self, head: Head, model: HeadModel, move_time: MoveTimeModel,
                  positions: PointPositions, store: PointStore, *, tick: float,
                  min_rate: float = 0.01, window: float = 0.1, horizon: float = 0.5,
-                 replan: float = 1.0, replan_error: float = 0.005, lag_time: float = 0.5,
-                 lag_window: float = 0.1, max_lag: float = 0.2, enabled: bool = True):
-        if not (min_rate > 0 and window > 0 and tick > 0 and horizon > 0 and replan > 0
-                and replan_error > 0 and lag_time > 0 and lag_window > 0):
-            raise ValueError("pursuit tick, min_rate, window, horizon, replan, replan_error, "
-                             "lag_time and lag_window must be > 0")
+                 min_interval: float = 0.25, catch_time: float = 0.3,
+                 replan_velocity: float = 0.03, replan_error: float = 0.005,
+                 min_velocity: float = 0.03, lag_error: float = 0.02, lag_ticks: int = 8,
+                 enabled: bool = True):
+        if not (min_rate > 0 and window > 0 and tick > 0 and horizon > 0 and min_interval > 0
+                and catch_time > 0 and replan_velocity > 0 and replan_error > 0
+                and min_velocity > 0 and lag_error > 0 and lag_ticks > 0):
+            raise ValueError("pursuit tick, min_rate, window, horizon, min_interval, "
+                             "catch_time, replan_velocity, replan_error, min_velocity, "
+                             "lag_error and lag_ticks must be > 0")
         self.tick = float(tick)
         self.head = head
         self.model = model
@@ -60,11 +64,13 @@ class Pursuit:
         self.min_rate = float(min_rate)
         self.window = float(window)
         self.horizon = float(horizon)
-        self.replan = float(replan)
+        self.min_interval = float(min_interval)
+        self.catch_time = float(catch_time)
+        self.replan_velocity = float(replan_velocity)
         self.replan_error = float(replan_error)
-        self.lag_time = float(lag_time)
-        self.lag_window = float(lag_window)
-        self.max_lag = float(max_lag)
+        self.min_velocity = float(min_velocity)
+        self.lag_error = float(lag_error)
+        self.lag_ticks = int(lag_ticks)
         self.enabled = bool(enabled)
         self._accel = np.array([move_time.pan_acceleration, move_time.tilt_acceleration])
         # A faster aim is a jump of a frame (a new pose set at once), not motion to follow.
@@ -78,13 +84,15 @@ class Pursuit:
         self._offset = np.zeros(2)
         self._samples: deque[tuple[float, np.ndarray]] = deque()
         self._rate = np.zeros(2)
-        self._lag = np.zeros(2)        # s the measured head runs behind the targets
-        self._lag_num = np.zeros(2)    # the fit of it: mean of error x rate
-        self._lag_den = np.zeros(2)    # and of rate^2
-        self._follow_error = 0.0       # and how far from the path of the plan under way
-        self._sent_at: float | None = None     # the plan under way: when it was sent
-        # and the targets' pose and rate then (the path the plan assumes)
-        self._sent_plan = (np.zeros(2), np.zeros(2))
+        self._vmax = np.array([move_time.pan_velocity, move_time.tilt_velocity])
+        # Plans rather than a goal every tick, once the head was measured not following
+        # the goals (a servo that re-plans from its lagging horn); a fact of the head, so
+        # it outlives the targets.
+        self.sparse = False
+        self._slow = 0             # consecutive readings of the head left behind
+        self._sent_at: float | None = None     # the plan under way: when it was sent,
+        self._sent_plan = (np.zeros(2), np.zeros(2))  # the targets' pose and rate then,
+        self._sent_velocity = (0.0, 0)          # the lead joint's velocity, and which
         self.goals = 0             # goals sent while following (for reports and tests)
 
     @property
@@ -139,10 +147,7 @@ class Pursuit:
         self._active = False
         self._samples.clear()
         self._rate = np.zeros(2)
-        self._lag = np.zeros(2)
-        self._lag_num = np.zeros(2)
-        self._lag_den = np.zeros(2)
-        self._follow_error = 0.0
+        self._slow = 0
         self._sent_at = None
 
     # -- where the targets are --------------------------------------------------
@@ -196,17 +201,19 @@ class Pursuit:
         return inside, rate
 
     def goal(self, t: float) -> np.ndarray:
-        """The goal of a plan sent at ``t``: where the targets will be ``horizon`` s on, less
-        each joint's braking distance from their rate, plus the measured lag, within the aim
-        limits.
+        """What to send at ``t``: the reference at the next tick plus each joint's braking
+        distance from the targets' rate, within the aim limits.
 
-        Why: a joint at the targets' rate w given a goal ``w H - w^2 / 2a`` ahead to reach
-        in H s cruises at w and would start braking w / a before H; the plan is renewed
-        well before then (docs/design.md, "Pursuit")."""
-        pose, rate = self.reference(t + self.horizon)
+        Why the next tick: the goal holds until then, and a joint that re-plans to rest at
+        it every tick, at full acceleration ``a``, keeps the targets' speed ``w`` when it
+        accelerates for half the tick and brakes for the other half - the goal then lies
+        ``w^2 / 2a + w dt + a dt^2 / 4`` ahead of the joint (docs/design.md, "Pursuit")."""
+        dt = self.tick
+        pose, rate = self.reference(t + dt)
         a = self._accel
-        lead = rate * self._lag
-        return np.clip(pose - rate * np.abs(rate) / (2.0 * a) + lead, self._lo, self._hi)
+        # The ripple term fades out for a joint (nearly) at rest, which must not dither.
+        ripple = np.sign(rate) * np.minimum(1.0, np.abs(rate) / (a * dt)) * a * dt * dt / 4.0
+        return np.clip(pose + rate * np.abs(rate) / (2.0 * a) + ripple, self._lo, self._hi)
 
     @property
     def ripple_velocity(self) -> float:
@@ -232,11 +239,9 @@ class Pursuit:
     # -- every tick -------------------------------------------------------------
 
     def step(self, now: float, reading: HeadReading | None = None) -> None:
-        """This tick's part: refit the targets' rate, and send the head a new plan when the
-        one under way is ``replan`` s old or the rate has changed enough to miss them
-        (while following; a watch starts following when the fit finds the targets moving).
-        ``reading``: the latest measured state, whose offset from the targets' pose at its
-        time is the lag the next plan makes up."""
+        """This tick's goal, sent to the head (while following; a watch starts following
+        when the fit finds the targets moving): every tick, or a plan when one is due once
+        the head is :attr:`sparse`. ``reading``: the latest measured state."""
         if not self._targets:
             return
         version = self.positions.version
@@ -249,59 +254,83 @@ class Pursuit:
             if np.abs(self._rate).max() < self.min_rate:
                 return
             self._active = True
-        if reading is not None:
-            self._track_lag(reading)
-        if not self._replan_due(now):
-            return
-        pan, tilt = self.goal(now)
+        velocity = None
+        if not self.sparse and reading is not None:
+            self._check_following(reading)
+        if self.sparse:
+            plan = self.plan(now, reading)
+            if plan is None:
+                return
+            (pan, tilt), velocity = plan
+        else:
+            pan, tilt = self.goal(now)
         try:
-            try:
-                self.head.move_to(float(pan), float(tilt), duration=self.horizon)
-            except LimitError:
-                # Too far to make in the horizon (a first catch-up, a reversal): at the
-                # caps; the next plan takes over from wherever the head then is.
-                self.head.move_to(float(pan), float(tilt))
+            self.head.move_to(float(pan), float(tilt), velocity=velocity)
         except LimitError as exc:
             # Within the aim limits by construction: a refusal is a head file at odds with
             # the model; stop following rather than send it again every tick.
             logger.warning("pursuit goal (%.3f, %.3f) refused: %s", pan, tilt, exc)
             self.stop()
             return
-        self._sent_at, self._sent_plan = now, self.reference(now)
         self.goals += 1
 
-    def _replan_due(self, now: float) -> bool:
-        """The plan under way no longer serves: there is none, the targets have left the
-        path it assumed by ``replan_error``, or it would soon start braking."""
-        if self._sent_at is None:
-            return True
-        pose, rate = self.reference(now)
-        (pose_s, rate_s) = self._sent_plan
-        assumed = pose_s + rate_s * (now - self._sent_at)
-        brake = float(np.max(np.abs(rate_s) / self._accel))
-        return bool(np.abs(pose - assumed).max() > self.replan_error + self._follow_error
-                    or now - self._sent_at >= min(self.replan, self.horizon - brake)
-                    - self.tick - 1e-9)
-
-    def _track_lag(self, s: HeadReading) -> None:
-        """Fit how many seconds the measured head runs behind the targets on each joint
-        (a servo's following error grows with speed), over the readings while it is on
-        them (not on the way there) and the reference moves; and how far it runs from the
-        path of the plan under way (what a new plan costs: the servo re-plans from the
-        measured horn, dropping its following error)."""
+    def _check_following(self, s: HeadReading) -> None:
+        """Count the readings that show the head ``lag_error`` from the targets and slower than half
+        their rate; ``lag_ticks`` in a row make the pursuit :attr:`sparse`. A servo that
+        follows its profile never stays so (a reversal at the turns takes a few ticks); one
+        that re-plans every goal from its horn, dropping the following error its position
+        loop drives with, barely moves (docs/design.md, "Pursuit")."""
         pose, rate = self.reference(s.timestamp)
-        here = np.array([s.pan.position, s.tilt.position])
-        err = pose - here
-        k = min(1.0, self.tick / self.lag_time)
-        on = (np.abs(err) < self.lag_window) & (np.abs(rate) > self.min_rate)
-        self._lag_num = np.where(on, self._lag_num + k * (err * rate - self._lag_num),
-                                 self._lag_num)
-        self._lag_den = np.where(on, self._lag_den + k * (rate * rate - self._lag_den),
-                                 self._lag_den)
-        safe = np.where(self._lag_den > 0, self._lag_den, 1.0)
-        self._lag = np.clip(np.where(self._lag_den > 0, self._lag_num / safe, 0.0),
-                            0.0, self.max_lag)
+        v = np.array([s.pan.velocity, s.tilt.velocity])
+        err = np.abs(pose - np.array([s.pan.position, s.tilt.position]))
+        behind = (err > self.lag_error) & (np.abs(rate) >= self.min_rate) \
+            & (np.abs(v) < 0.5 * np.abs(rate))
+        self._slow = self._slow + 1 if bool(behind.any()) else 0
+        if self._slow >= self.lag_ticks:
+            self.sparse = True
+            logger.info("pursuit: the head does not follow a goal a tick; planning ahead")
+    def plan(self, now: float, reading: HeadReading | None
+             ) -> tuple[np.ndarray, float] | None:
+        """The goal and peak velocity of a new plan at ``now``, or ``None`` while the one
+        under way still serves.
+
+        The joint that must move faster (the lead) gets the velocity it needs: the targets'
+        rate plus the measured offset made up over ``catch_time``, and a goal far enough
+        ahead (``horizon`` s at it, plus its braking distance) that it cruises at that
+        speed until the next plan; the other joint goes to where the targets will be then
+        (the driver brings a joint at rest there with the lead). A plan is renewed when the
+        lead's velocity should change by ``replan_velocity``, the other joint's targets
+        left the path it assumed by ``replan_error``, or the lead nears its goal."""
+        pose, rate = self.reference(now)
+        if reading is not None:
+            here = np.array([reading.pan.position, reading.tilt.position]) + np.array(
+                [reading.pan.velocity, reading.tilt.velocity]) * (now - reading.timestamp)
+        else:
+            here = pose
+        want = rate + (pose - here) / self.catch_time
+        want = np.clip(want, -self._vmax, self._vmax)
+        lead = int(np.argmax(np.abs(want) / self._vmax))
+        other = 1 - lead
         if self._sent_at is not None:
-            pose_s, rate_s = self._sent_plan
-            off = float(np.abs(pose_s + rate_s * (s.timestamp - self._sent_at) - here).max())
-            self._follow_error += k * (min(off, self.lag_window) - self._follow_error)
+            age = now - self._sent_at
+            sent_v, sent_lead = self._sent_velocity
+            assumed = self._sent_plan[0] + self._sent_plan[1] * age
+            brake = abs(sent_v) / self._accel[sent_lead]
+            reverse = sent_lead == lead and want[lead] * sent_v < 0 and \
+                abs(want[lead]) >= self.replan_velocity
+            if age < self.min_interval - 1e-9 and not reverse:
+                return None
+            if (sent_lead == lead and abs(want[lead] - sent_v) < self.replan_velocity
+                    and abs(pose[other] - assumed[other]) < self.replan_error
+                    and age < self.horizon - brake - self.tick - 1e-9):
+                return None
+        v = float(abs(want[lead]))
+        goal = np.empty(2)
+        goal[lead] = here[lead] + want[lead] * self.horizon \
+            + np.sign(want[lead]) * v * v / (2.0 * self._accel[lead])
+        goal[other] = self.reference(now + self.horizon)[0][other]
+        goal = np.clip(goal, self._lo, self._hi)
+        self._sent_velocity = (float(want[lead]), lead)
+        self._sent_at, self._sent_plan = now, (pose, rate)
+        return goal, max(v, self.min_velocity)
+
