@@ -46,16 +46,17 @@ class Pursuit:
     def __init__(self, head: Head, model: HeadModel, move_time: MoveTimeModel,
                  positions: PointPositions, store: PointStore, *, tick: float,
                  min_rate: float = 0.01, window: float = 0.1, horizon: float = 0.5,
-                 min_interval: float = 0.25, catch_time: float = 0.3,
+                 min_interval: float = 0.15, catch_time: float = 0.1,
                  replan_velocity: float = 0.03, replan_error: float = 0.005,
-                 min_velocity: float = 0.03, lag_error: float = 0.02, lag_ticks: int = 8,
+                 min_velocity: float = 0.03, lag_rate: float = 0.05,
+                 loss_time: float = 0.5, lag_error: float = 0.02, lag_ticks: int = 8,
                  enabled: bool = True):
         if not (min_rate > 0 and window > 0 and tick > 0 and horizon > 0 and min_interval > 0
                 and catch_time > 0 and replan_velocity > 0 and replan_error > 0
-                and min_velocity > 0 and lag_error > 0 and lag_ticks > 0):
+                and min_velocity > 0 and lag_rate > 0 and loss_time > 0 and lag_error > 0 and lag_ticks > 0):
             raise ValueError("pursuit tick, min_rate, window, horizon, min_interval, "
                              "catch_time, replan_velocity, replan_error, min_velocity, "
-                             "lag_error and lag_ticks must be > 0")
+                             "lag_rate, loss_time, lag_error and lag_ticks must be > 0")
         self.tick = float(tick)
         self.head = head
         self.model = model
@@ -69,6 +70,8 @@ class Pursuit:
         self.replan_velocity = float(replan_velocity)
         self.replan_error = float(replan_error)
         self.min_velocity = float(min_velocity)
+        self.lag_rate = float(lag_rate)
+        self.loss_time = float(loss_time)
         self.lag_error = float(lag_error)
         self.lag_ticks = int(lag_ticks)
         self.enabled = bool(enabled)
@@ -90,6 +93,7 @@ class Pursuit:
         # it outlives the targets.
         self.sparse = False
         self._slow = 0             # consecutive readings of the head left behind
+        self._loss = np.zeros(2)   # the share of the targets' rate a plan loses, per joint
         self._sent_at: float | None = None     # the plan under way: when it was sent,
         self._sent_plan = (np.zeros(2), np.zeros(2))  # the targets' pose and rate then,
         self._sent_velocity = (0.0, 0)          # the lead joint's velocity, and which
@@ -307,7 +311,19 @@ class Pursuit:
                 [reading.pan.velocity, reading.tilt.velocity]) * (now - reading.timestamp)
         else:
             here = pose
-        want = rate + (pose - here) / self.catch_time
+        err = pose - here
+        # Steady following only: not on the way there, nor turning round.
+        moving = (np.abs(rate) > self.lag_rate) & (np.abs(err) < self.lag_error * 2.0)
+        if reading is not None:
+            moving &= np.array([reading.pan.velocity, reading.tilt.velocity]) * rate > 0
+        if reading is not None and self._sent_at is not None:
+            # The speed each plan loses (the servo drops its following error at every
+            # plan) as a share of the targets' rate, integrated from the measured offset.
+            share = err * np.sign(rate) / (np.maximum(np.abs(rate), self.lag_rate)
+                                           * self.catch_time)
+            self._loss = np.where(moving, np.clip(
+                self._loss + share * (self.tick / self.loss_time), 0.0, 1.0), self._loss)
+        want = rate * (1.0 + self._loss) + err / self.catch_time
         want = np.clip(want, -self._vmax, self._vmax)
         lead = int(np.argmax(np.abs(want) / self._vmax))
         other = 1 - lead
