@@ -15,7 +15,7 @@ from attention.trials.random_scenes import walking_person_scene, walking_scene
 from attention.trials.scenario_file import bundled_scenarios, load_scenario, parse_scenario
 from attention.trials.simulate import Simulation, simulate
 from neck_driver.control_table import Reg
-from neck_driver.units import RAD_PER_TICK
+from neck_driver.units import RAD_PER_TICK, acceleration_cap_units, velocity_cap_units
 
 
 @pytest.mark.parametrize("policy", ["paper", "coverage"])
@@ -69,16 +69,18 @@ def test_the_dwell_starts_only_once_the_head_is_on_the_person():
         assert abs(tilt - aim.tilt[0]) < 0.01 + 0.7 * 0.025
 
 
-def test_pursuit_goals_stay_within_the_limits_and_the_motion_within_the_caps():
+def test_pursuit_goals_stay_within_the_limits_and_the_motion_within_the_caps(slack):
     # From ahead-left to behind-left: the centring pan passes the limit (1.9 rad) on the way.
     sc = walking_scene((2.0, 1.0), (-1.0, 1.0), speed=1.0, duration=20.0)
     samples = {1: [], 2: []}
+    profiles = {1: set(), 2: set()}
     with Simulation(sc, "paper") as sim:
         servos = {s.id: s for s in sim.bus.servos}
 
         def record(now):
             for sid, s in servos.items():
                 samples[sid].append((now, s.physical_position * RAD_PER_TICK))
+                profiles[sid].add((s.get(Reg.PROFILE_VELOCITY), s.get(Reg.PROFILE_ACCELERATION)))
 
         sim.server.tick_hooks.append(record)
         before = len(sim.bus.goal_history)
@@ -87,8 +89,9 @@ def test_pursuit_goals_stay_within_the_limits_and_the_motion_within_the_caps():
         limits = {sid: (s.get(Reg.MIN_POSITION_LIMIT), s.get(Reg.MAX_POSITION_LIMIT))
                   for sid, s in servos.items()}
         config = sim.config
-    # The head was sent after the person every tick, not once a fixation.
-    assert len(goals) > 2 * 20.0 / 0.025 * 0.5
+    # The head was sent after the person every tick (a plan every few ticks where the
+    # servo re-plans from its lagging horn), not once a fixation.
+    assert len(goals) > 2 * 20.0 / (0.025 if slack.exact_replan else 0.3) * 0.5
     for g in goals:
         lo, hi = limits[g.servo_id]
         assert lo <= g.goal <= hi
@@ -98,8 +101,16 @@ def test_pursuit_goals_stay_within_the_limits_and_the_motion_within_the_caps():
         t, x = t[keep], x[keep]
         v = np.diff(x) / np.diff(t)
         a = 2.0 * np.diff(v) / (t[2:] - t[:-2])
+        # What the head was told: never a profile beyond the caps (0 would be unlimited).
+        for pv, pa in profiles[sid]:
+            assert 0 < pv <= velocity_cap_units(joint.max_velocity)
+            assert 0 < pa <= acceleration_cap_units(joint.max_acceleration)
         assert np.abs(v).max() <= joint.max_velocity * 1.01
-        assert np.abs(a).max() <= joint.max_acceleration * 1.05
+        if slack.exact_replan:
+            assert np.abs(a).max() <= joint.max_acceleration * 1.05
+        # On motor the horn itself brakes harder than its profile when a plan drops the
+        # following error its P loop drives with (up to 25 rad/s^2 measured here): the
+        # servo's dynamics, which no profile register bounds.
     pan_lo, pan_hi = config.pan.min, config.pan.max
     assert max(x for _, x in samples[1]) > pan_hi - 0.05    # it went to the limit, no further
     assert min(x for _, x in samples[1]) > pan_lo

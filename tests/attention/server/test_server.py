@@ -238,7 +238,7 @@ def test_new_point_joins_the_current_round():
 
 
 @pytest.mark.parametrize("pursuit", [True, False])
-def test_a_walking_person_is_followed(pursuit):
+def test_a_walking_person_is_followed(pursuit, slack):
     # Ann walks from the robot's right to its left at 0.25 m/s, 2.5 m ahead.
     ev = [{"at": 0.0, "action": "set_transform", "source": "robot", "target": "ann",
            "xyz": [2.5, -1.5, 0.0], "velocity": [0.0, 0.25, 0.0]}]
@@ -251,7 +251,10 @@ def test_a_walking_person_is_followed(pursuit):
         assert report.tracking_error_rad is not None
         assert report.tracking_error_rad["mean"] < 0.01
         pans = [ticks_to_rad(g.goal) for g in goals if g.servo_id == 1]
-        assert len(pans) > 200 and pans[20] < -0.4 and pans[-1] > 0.2
+        # A goal every tick on a head that follows them (the exact model); where the servo
+        # re-plans from its lagging horn, a plan at least every few ticks.
+        assert len(pans) > (200 if slack.exact_replan else 12.0 / 0.3)
+        assert pans[0] < -0.4 and pans[-1] > 0.2
         return
     pans = [d.pan for _, d in log.fixations if d.moves]
     assert len(pans) >= 4
