@@ -63,11 +63,8 @@ class Head(Protocol):
 
     def state(self) -> HeadReading: ...
 
-    def move_to(self, pan: float, tilt: float, velocity: float | None = None,
-                duration: float | None = None) -> float:
-        """Start a move (``velocity``: the longer joint's peak; ``duration``: both arrive
-        after that long, ``LimitError`` if they cannot); return its predicted arrival time
-        on ``clock``."""
+    def move_to(self, pan: float, tilt: float, velocity: float | None = None) -> float:
+        """Start a move; return its predicted arrival time on ``clock``."""
 
     def stop(self) -> object:
         """Hold where the head is now."""

@@ -17,7 +17,6 @@ from attention.trials.simulate import Simulation, simulate
 from neck_driver.control_table import Reg
 from neck_driver.units import RAD_PER_TICK, acceleration_cap_units, velocity_cap_units
 
-
 # Found on the motor model (XL430 default gains, camera load) and left open: every goal
 # re-plans the servo's profile from its lagging horn and drops the following error its
 # P-only loop drives with, so pursuit sends plans every 0.15 s or more and each costs about
