@@ -8,9 +8,16 @@ their aim's rate over the last ``window`` s, and sends the head a goal: the refe
 predicted a tick ahead, plus each joint's braking distance from their rate at its
 max_acceleration. A servo re-plans a goal written mid-move from its present velocity at
 full acceleration (the driver's velocity override), so a goal that far ahead holds the
-joint at their speed: faster and it must brake, slower and it accelerates. The goal is
-clamped into the aim limits; the driver keeps velocity and acceleration within the
-joints' caps. docs/design.md ("Pursuit") says why this law and what it costs.
+joint at their speed: faster and it must brake, slower and it accelerates.
+
+That needs a servo that follows its profile. One that re-plans every goal from its
+lagging horn (a real one, the emulator's ``motor`` model) drops the following error its
+position loop drives with at each goal, and barely moves under a goal a tick; when the
+readings show the head left behind, the pursuit turns :attr:`Pursuit.sparse` and sends
+plans instead: the target's rate fed forward through Profile Velocity, the measured
+offset made up, renewed only when due. Goals are clamped into the aim limits; the driver
+keeps velocity and acceleration within the joints' caps. docs/design.md ("Pursuit") says
+why these laws and what they cost.
 """
 
 from __future__ import annotations
@@ -279,8 +286,8 @@ class Pursuit:
         self.goals += 1
 
     def _check_following(self, s: HeadReading) -> None:
-        """Count the readings that show the head ``lag_error`` from the targets and slower than half
-        their rate; ``lag_ticks`` in a row make the pursuit :attr:`sparse`. A servo that
+        """Count the readings that show the head ``lag_error`` from the targets and slower
+        than half their rate; ``lag_ticks`` in a row make the pursuit :attr:`sparse`. A servo that
         follows its profile never stays so (a reversal at the turns takes a few ticks); one
         that re-plans every goal from its horn, dropping the following error its position
         loop drives with, barely moves (docs/design.md, "Pursuit")."""
@@ -293,6 +300,7 @@ class Pursuit:
         if self._slow >= self.lag_ticks:
             self.sparse = True
             logger.info("pursuit: the head does not follow a goal a tick; planning ahead")
+
     def plan(self, now: float, reading: HeadReading | None
              ) -> tuple[np.ndarray, float] | None:
         """The goal and peak velocity of a new plan at ``now``, or ``None`` while the one
@@ -340,7 +348,7 @@ class Pursuit:
                     and abs(pose[other] - assumed[other]) < self.replan_error
                     and age < self.horizon - brake - self.tick - 1e-9):
                 return None
-        v = float(abs(want[lead]))
+        v = min(float(abs(want[lead])), float(self._vmax.min()))
         goal = np.empty(2)
         goal[lead] = here[lead] + want[lead] * self.horizon \
             + np.sign(want[lead]) * v * v / (2.0 * self._accel[lead])
