@@ -87,8 +87,11 @@ class HeadState:
 @dataclass
 class Context:
     """What a policy may use besides the points: the head model, the move-time metric,
-    the server's dwell, the current time, a seeded random generator, and whether the
-    server follows moving targets (``pursuit``: then aim at where they are, not ahead)."""
+    the server's dwell, the current time, a seeded random generator, whether the
+    server follows moving targets (``pursuit``: then aim at where they are, not ahead),
+    and ``rest_error``: how far (rad, either joint) the head may come to rest off a goal
+    - what the server was told, or the most it measured at the dwells so far - which a
+    policy that plans fixations at the fovea's edge must allow for."""
 
     head: HeadModel
     move_time: MoveTimeModel
@@ -96,6 +99,7 @@ class Context:
     now: float = 0.0
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
     pursuit: bool = False
+    rest_error: float = 0.0
 
 
 @dataclass(frozen=True)

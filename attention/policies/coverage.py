@@ -7,8 +7,11 @@ planner's ``covers(poses, idx)`` form - and turns the planner's next fixation in
 :class:`Decision` with ``credit_fovea="dwell"``. The rules: a candidate pose holds what the
 camera's test says, never the planner's box model; the walk keeps the paper's fairness
 within a cycle; a point no pose within the limits holds is left out of the tour and listed
-in :attr:`unreachable`, never a target. docs/design.md ("Policies") has the reasons for its
-options (``join``, ``margin``, ``slack``, the rate cut-off).
+in :attr:`unreachable`, never a target; the fovea the planner sees is shrunk by an encoder
+step plus the head's rest error (``Context.rest_error``), and a target that the head,
+come to rest, does not hold in its fovea is due again, the plan rebuilt for the rest error
+measured then. docs/design.md ("Policies") has the reasons for its options (``join``,
+``margin``, ``slack``, the rate cut-off) and for the rest margin.
 """
 
 from __future__ import annotations
@@ -109,7 +112,8 @@ def longest_wait(plan: Any, cursor: Any, pose: Sequence[float], now: float,
 @register
 class CoveragePolicy(Policy):
     """See the module docstring. Options: ``margin`` (rad, the fovea shrink the planner
-    plans with; ``None``: one encoder step, the head's ``fovea_margin``), ``slack`` (0..1,
+    plans with; ``None``: one encoder step, the head's ``fovea_margin``, plus the head's
+    rest error, raised when a target is missed at rest), ``slack`` (0..1,
     how far a fixation may slide off its points' most central pose towards its neighbours:
     in the planner's tour, and when it is aimed at, towards the measured head),
     ``exact_tour``, ``improve_moves`` and ``alternatives`` (the planner's), ``lead``
@@ -142,11 +146,34 @@ class CoveragePolicy(Policy):
         self._last: dict[str, float] = {}       # id -> time of its last credit (or arrival)
         self._credited: list[str] = []          # credited since the last selection
         self.joined_next = 0                    # arrivals that joined the next cycle
+        self.rest_margin: float | None = None   # rad of rest error the plan allows for
+        self.missed = 0                         # targets not in the fovea at rest
+        self._aimed: tuple[tuple[float, float], tuple[str, ...]] | None = None
 
     # -- the planner ----------------------------------------------------------------
 
     def _margin(self, ctx: Context) -> float:
-        return ctx.head.fovea_margin if self.margin is None else self.margin
+        if self.margin is not None:
+            return self.margin
+        if self.rest_margin is None:
+            self.rest_margin = ctx.rest_error
+        return ctx.head.fovea_margin + self.rest_margin
+
+    def _check_rest(self, view: PointView, state: HeadState, ctx: Context) -> list[str]:
+        """The last decision's targets the head, come to rest at its pose, does not hold in
+        its fovea and the server did not credit; they are due again. The head counts as
+        come to rest there when it is within the rest error the server measured."""
+        aimed, self._aimed = self._aimed, None
+        if aimed is None or self.planner is None:
+            return []
+        (pan, tilt), ids = aimed
+        credited = set(self._credited)
+        rows = [view.index(pid) for pid in ids if pid in view.ids and pid not in credited]
+        off = max(abs(state.pan - pan), abs(state.tilt - tilt))
+        if not rows or off > max(ctx.rest_error, ctx.head.fovea_margin) + 1e-9:
+            return []
+        held = ctx.head.fovea_mask(state.pan, state.tilt, view.xyz[rows])
+        return [view.ids[r] for r, h in zip(rows, held) if not h]
 
     def _planner(self, ctx: Context) -> CoveragePlanner:
         key = (id(ctx.head), id(ctx.move_time), ctx.dwell)
@@ -229,6 +256,19 @@ class CoveragePolicy(Policy):
     def select(self, view: PointView, state: HeadState, ctx: Context) -> Decision:
         planner = self._planner(ctx)
         first = planner.plan is None
+        missed = self._check_rest(view, state, ctx)
+        rebuild = False
+        if missed and self.margin is None:
+            # The plan allowed for less rest error than the head shows: plan for what the
+            # server measured, at least a step more than before (a joint's offset turns
+            # the camera by a little more than itself off the image centre), and visit
+            # the missed points again in this cycle.
+            self.missed += len(missed)
+            rest = max(ctx.rest_error, float(self.rest_margin or 0.0) + ctx.head.tick)
+            logger.debug("%s not in the fovea at rest; planning for %.4f rad of rest error",
+                         ", ".join(missed), rest)
+            self.rest_margin, rebuild = rest, True
+            planner._cursor.forget(missed)
         added = self._stamp(view, ctx.now)
         assert view.centre_pan is not None and view.centre_tilt is not None
         # The regions are centred on the centring poses, also those past a limit.
@@ -236,7 +276,8 @@ class CoveragePolicy(Policy):
         # A server that follows moving targets needs the fixation where they are now.
         velocities = None if ctx.pursuit else self._velocities(view, ctx)
         covers = camera_covers(ctx.head, view.xyz, self._margin(ctx))
-        plan = planner.update(view.ids, targets, velocities=velocities, covers=covers)
+        plan = planner.update(view.ids, targets, velocities=velocities, covers=covers,
+                              rebuild=rebuild)
         if plan.unreachable:
             logger.debug("no fixation holds %s", ", ".join(plan.unreachable))
         if added and not first:
@@ -249,6 +290,8 @@ class CoveragePolicy(Policy):
         pose = target.pose
         if self.slack > 0 and velocities is None and not self._moving(view, fx.point_ids):
             pose = self._slide(planner, target, view, targets, covers, state, ctx)
+        if velocities is None and not self._moving(view, fx.point_ids):
+            self._aimed = ((float(pose[0]), float(pose[1])), tuple(target.credit or fx.point_ids))
         return Decision(pose[0], pose[1],
                         targets=target.credit or fx.point_ids, credit_fovea="dwell",
                         note=f"fixation {fx.key} ({len(fx.point_ids)} points), "

@@ -8,7 +8,10 @@ missing. A dwell is credited when the readings showed the head in place for the 
 ``dwell_seen`` share of it and the latest one does too: a lost reply is a missing sample,
 not a failed dwell, since the goal has not changed and nothing says the head moved. Only
 when too little was seen does it go on, by the time still missing. On followed targets
-(:mod:`.pursuit`) the pose in place is theirs at each reading. docs/design.md
+(:mod:`.pursuit`) the pose in place is theirs at each reading. The dweller also measures
+how far off its pose the head rests at the end of a credited dwell on a still pose
+(:attr:`Dweller.rest_error`, the largest so far): a real servo stops short of its goal
+by a few encoder steps, which a policy planning at the fovea's edge must allow for. docs/design.md
 ("Attention", "Faults") says why half is enough.
 """
 
@@ -46,6 +49,7 @@ class DwellWatch:
         self.away = 0.0          # s they showed it elsewhere
         self.missing = 0.0       # s of lost replies
         self.closed = bool(in_place)   # the latest reading showed the head in place
+        self.offset = 0.0        # rad, the latest in-place reading's distance (either joint)
         self.follow = follow
         self._t = self.start
 
@@ -64,12 +68,21 @@ class DwellWatch:
             self.away += dt
             self.closed = False
 
+    @property
+    def followed(self) -> bool:
+        """The pose in place is followed targets' (it moves), not a still one."""
+        return self.follow is not None and self.follow.active
+
     def in_place(self, s: HeadReading) -> bool:
         pan, tilt = self.pose
-        if self.follow is not None and self.follow.active:
+        if self.followed:
+            assert self.follow is not None
             pan, tilt = self.follow.reference(s.timestamp)[0]
-        tol = self.tolerance
-        return abs(s.pan.position - pan) <= tol and abs(s.tilt.position - tilt) <= tol
+        offset = max(abs(s.pan.position - pan), abs(s.tilt.position - tilt))
+        if offset <= self.tolerance:
+            self.offset = offset
+            return True
+        return False
 
     @property
     def enough(self) -> bool:
@@ -92,6 +105,7 @@ class Dweller:
         self.faults = faults
         self.tolerance = float(tolerance)
         self.watch: DwellWatch | None = None     # the dwell under way
+        self.rest_error = 0.0                    # rad, the most a credited still dwell rested off
 
     def note(self, t: float, s: HeadReading | None) -> None:
         """A tick's reading (``None``: lost), for the dwell under way if there is one."""
@@ -114,13 +128,13 @@ class Dweller:
         try:
             wait(now + length)
             if watch.enough:
-                return True
+                return self._rested(watch)
             self.faults.extended_dwells += 1
             limit = now + length + max(length, tick)
             while self.clock.now() < limit - 1e-12:
                 if wait(min(limit, self.clock.now() + max(watch.shortfall, tick)),
                         lambda: watch.enough):
-                    return True
+                    return self._rested(watch)
             logger.warning("the dwell at (%.3f, %.3f) saw the head in place for %.2f of "
                            "%.2f s (%.2f s of lost replies): nothing credited", pose[0],
                            pose[1], watch.seen, watch.seen + watch.away + watch.missing,
@@ -128,3 +142,9 @@ class Dweller:
             return False
         finally:
             self.watch = None
+
+    def _rested(self, watch: DwellWatch) -> bool:
+        """A credited dwell: note how far off a still pose the head rested at its end."""
+        if not watch.followed:
+            self.rest_error = max(self.rest_error, watch.offset)
+        return True

@@ -61,7 +61,9 @@ class AttentionServer:
     and is given up after ``watchdog_s`` (or ``watchdog_factor`` of its predicted time);
     with no points the head goes to ``rest`` (``"config"``: the head file's) and waits
     ``idle_s``. ``faults`` is the fault policy, ``listeners`` the first hooks; with
-    ``pursuit`` the head follows moving targets (:mod:`.pursuit`).
+    ``pursuit`` the head follows moving targets (:mod:`.pursuit`). ``rest_error``: how far
+    (rad) the head is known to rest off its goals (e.g. its In-Position window); the
+    policies get the larger of it and the most the dwells measured (``Context``).
     """
 
     def __init__(self, graph: Any, neck: Head, *, config: Any = None,
@@ -70,10 +72,15 @@ class AttentionServer:
                  settle_velocity: float = 0.05, watchdog_s: float = 0.5,
                  watchdog_factor: float = 0.5, idle_s: float = 0.1, rest: Any = "config",
                  seed: int = 0, listeners: Sequence[ServerListener] = (),
-                 faults: FaultPolicy | None = None, pursuit: bool = True):
+                 faults: FaultPolicy | None = None, pursuit: bool = True,
+                 rest_error: float = 0.0):
         config = config if config is not None else neck.config
         if not (dwell >= 0 and tick > 0 and idle_s > 0):
             raise ValueError("dwell must be >= 0, tick and idle_s > 0")
+        if not 0 <= rest_error <= arrive_tolerance:
+            raise ValueError(f"rest_error must lie in [0, arrive_tolerance "
+                             f"{arrive_tolerance}] rad, got {rest_error!r}")
+        self.rest_error = float(rest_error)
         self.graph = graph
         self.neck = neck
         self.config = config
@@ -241,7 +248,8 @@ class AttentionServer:
             return None, None, None
         view, state = built
         ctx = Context(self.head, self.move_time, self.dwell, state.time, self.rng,
-                      pursuit=self._pursuit.enabled)
+                      pursuit=self._pursuit.enabled,
+                      rest_error=max(self.rest_error, self._dweller.rest_error))
         return self.policy.select(view, state, ctx), view, state
 
     def cycle(self) -> Decision | None:
@@ -329,8 +337,11 @@ class AttentionServer:
         return self._pursuit if self._pursuit.watching else None
 
     def _credit_dwell(self, decision: Decision, mode: str | None, seen: set[str]) -> None:
+        # A decision that asks for the fovea test has its targets credited by it too: a
+        # target planned at the fovea's edge may lie outside it where the head came to rest.
         if decision.targets:
-            self._credit(decision.targets, "target")
+            self._credit([pid for pid in decision.targets if mode is None or pid in seen],
+                         "target")
         if mode is not None:
             # In store order, so that credits are reproducible; once per fixation.
             targets = set(decision.targets)
