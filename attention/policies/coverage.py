@@ -282,6 +282,8 @@ class CoveragePolicy(Policy):
             logger.debug("no fixation holds %s", ", ".join(plan.unreachable))
         if added and not first:
             self._place_arrivals(planner, added, state, view, ctx)
+        if missed and plan.order:
+            self._revisit(planner, missed)
         target = planner.next_fixation((state.pan, state.tilt))
         self.last_target = target
         if target is None:
@@ -297,6 +299,19 @@ class CoveragePolicy(Policy):
                         note=f"fixation {fx.key} ({len(fx.point_ids)} points), "
                              f"cycle {target.cycle}",
                         tour=_tour_after(planner.plan, fx.key))
+
+    @staticmethod
+    def _revisit(planner: CoveragePlanner, missed: list[str]) -> None:
+        """Walk on from just before the fixation that now holds most of the ``missed``
+        points: the head is next to them, so it goes back at once rather than a cycle on."""
+        plan = planner.plan
+        assert plan is not None
+        gone = set(missed)
+        holder = max(plan.fixations, key=lambda f: len(gone.intersection(f.point_ids)))
+        if not gone.intersection(holder.point_ids):
+            return
+        order = list(plan.order)
+        planner.resume_after(order[order.index(holder.key) - 1])
 
     def _slide(self, planner: CoveragePlanner, target: Any, view: PointView,
                targets: np.ndarray, covers: Any, state: HeadState, ctx: Context
