@@ -90,36 +90,33 @@ def test_camera_covers_is_the_heads_fovea_test():
     assert np.diagonal(on_axis).all()
 
 
-# Measured (exp2_two_tables, 45 s): the planner's fovea margin of 0.002 rad assumes a head
-# that stops a step off; the motor model's camera-loaded head rests up to 0.015 rad off (its
-# In-Position window), so a point planned at a fovea's edge is never seen: max unattended
-# 45.0 s (the whole run) against 8.15 s on ideal; with margin 0.01 (the server's
-# arrive_tolerance) 10.4 s on motor and 9.3 s on ideal.
-MARGIN_BUG = pytest.mark.xfail(strict=True, reason="finding: coverage's 0.002 rad fovea "
-                               "margin is less than a real head's rest error; edge points "
-                               "are never seen on motor")
-
-
-def _on_motor_xfail(request, emulator_dynamics):
-    if emulator_dynamics == "motor":
-        request.applymarker(MARGIN_BUG)
-
-
-def test_static_tour_invariants_in_the_running_server(request, emulator_dynamics):
-    _on_motor_xfail(request, emulator_dynamics)
+def test_static_tour_invariants_in_the_running_server(emulator_dynamics):
     pol, log, report, live, t0 = run("exp2_two_tables", 45.0)
     assert report.unreachable == [] and report.watchdog == 0
-    (order,) = {f[4] for f in log.fixations}            # a static scene: one tour, kept
+    # A static scene: one tour, kept - once the plan allows for how far off its goals the
+    # head rests. The ideal head rests on them; the motor head misses an edge point of the
+    # first plan once, and the plan is rebuilt for the rest error measured then.
+    orders = [f[4] for f in log.fixations]
+    changes = [i for i in range(1, len(orders)) if orders[i] != orders[i - 1]]
+    if emulator_dynamics == "ideal":
+        assert changes == [] and pol.missed == 0 and pol.rest_margin == 0.0
+    assert len(changes) == (1 if pol.missed else 0)
+    if changes:
+        assert pol.rest_margin > 0 and log.fixations[changes[0]][0] < 10.0
+    fixations = log.fixations[changes[-1]:] if changes else log.fixations
+    (order,) = {f[4] for f in fixations}
     k = len(order)
     assert 2 <= k < 20                                   # grouping: fewer fixations than points
-    keys = [f[1] for f in log.fixations]
+    keys = [f[1] for f in fixations]
     # Fixed direction: each fixation is the tour successor of the one before.
     for a, b in zip(keys, keys[1:]):
         assert order.index(b) == (order.index(a) + 1) % k
     # Every point is covered once per complete cycle: a target at most once, and credited
     # (as a target, or seen in the fovea during another fixation's dwell) at least once.
-    cycles = sorted({f[2] for f in log.fixations})
-    assert len(cycles) >= 4
+    # (From the first cycle that starts on the kept tour: the missed points are targets
+    # twice in the cycle that missed them.)
+    cycles = sorted({f[2] for f in fixations} - ({fixations[0][2]} if changes else set()))
+    assert len(cycles) >= 3
     for c in cycles[:-1]:
         targets = [pid for f in log.fixations if f[2] == c for pid in f[3]]
         assert len(targets) == len(set(targets)) and set(targets) <= set(live)
@@ -128,14 +125,22 @@ def test_static_tour_invariants_in_the_running_server(request, emulator_dynamics
         credited = {pid for t, ids, _ in log.credits if ts[0] < t <= nxt for pid in ids}
         assert credited == set(live)
     # The steady max gap is about one cycle minus a dwell, well under the paper's policy.
+    # The plan's cycle is the profiles'; a real one is up to a tick longer per arrival, and
+    # on motor up to 0.175 s, the horn creeping into the arrive tolerance after the profile
+    # (docs/design.md, "The stack on motor"): it is measured, visit to visit of a fixation.
     cycle_s = log.fixations[-1][5].cycle_time_s
-    assert report.unattended_s["max"] <= cycle_s
+    visits: dict = {}
+    for f in fixations:
+        visits.setdefault(f[1], []).append(f[0])
+    real_s = max(b - a for ts in visits.values() for a, b in zip(ts, ts[1:]))
+    late_s = 0.025 if emulator_dynamics == "ideal" else 0.175
+    assert real_s <= cycle_s + k * late_s
+    assert report.unattended_s["max"] <= max(cycle_s, real_s)
     paper = simulate(bundled_scenarios()["exp2_two_tables"], "paper", duration=45.0).report
     assert report.unattended_s["max"] < 0.6 * paper.unattended_s["max"]
 
 
-def test_repair_when_want_see_edges_come_and_go_mid_run(request, emulator_dynamics):
-    _on_motor_xfail(request, emulator_dynamics)
+def test_repair_when_want_see_edges_come_and_go_mid_run(emulator_dynamics):
     data = scene_data("exp2_three_tables")
     data["events"] = [want(10.0, "remove_edge", "t2"), want(21.0, "remove_edge", "t3"),
                       want(28.0, "add_edge", "t2"), want(37.0, "add_edge", "t3")]
@@ -147,10 +152,16 @@ def test_repair_when_want_see_edges_come_and_go_mid_run(request, emulator_dynami
     assert planned == sorted(live)                        # every point in exactly one fixation
     for f in plan.fixations:                              # ... which really holds it
         assert set(f.point_ids) <= set(f.holds)
-    # Within every cycle no point is a target twice (the paper's fairness), across repairs.
+    # Within every cycle no point is credited as a target twice (the paper's fairness),
+    # across repairs. (A target the head, come to rest, missed is not credited and is a
+    # target again; only on motor, whose head rests off its goals.)
+    ends = [f[0] for f in log.fixations[1:]] + [np.inf]
     for c in sorted({f[2] for f in log.fixations}):
-        targets = [pid for f in log.fixations if f[2] == c for pid in f[3]]
+        targets = [pid for f, end in zip(log.fixations, ends) if f[2] == c
+                   for t, ids, how in log.credits if how == "target" and f[0] < t <= end
+                   for pid in ids]
         assert len(targets) == len(set(targets))
+    assert pol.missed == 0 or emulator_dynamics == "motor"
     # Between changes the walk keeps one direction over the current tour.
     for a, b in zip(log.fixations, log.fixations[1:]):
         if a[4] == b[4]:
