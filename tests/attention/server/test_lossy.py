@@ -176,7 +176,8 @@ def vanish(servo_id, seconds):
     return fn
 
 
-def test_after_a_failed_cycle_the_coverage_tour_goes_on_with_the_fixation_it_was_on():
+def test_after_a_failed_cycle_the_coverage_tour_goes_on_with_the_fixation_it_was_on(
+        emulator_dynamics):
     # The tour's second fixation (t1.3, t1.7) dwells from about 1.67 s to 2.67 s; the pan
     # servo vanishes for 0.7 s at 2.0 s: an outage, which ends the cycle.
     sc = scene(tables=TWO_TABLES, duration=15.0)
@@ -184,12 +185,19 @@ def test_after_a_failed_cycle_the_coverage_tour_goes_on_with_the_fixation_it_was
     log, _, f, _ = trial(sc, "coverage", 12.0, events=[(2.0, vanish(1, 0.7))])
     failed = [i for i, (t, _) in enumerate(log.fixations) if t < 2.0][-1]
     assert log.fixations[failed][1] == clean.fixations[1][1]
-    # The next fixation is the one the tour was on, and its targets are credited by it.
+    # The next fixation is the one the tour was on, and its targets are credited by it as
+    # the clean run's were (all on ideal; on motor a target at the fovea's edge of the
+    # first plan is missed where the head comes to rest, and not credited, in both runs).
     t_next, targets = log.fixations[failed + 1]
     assert targets == log.fixations[failed][1] and t_next > 2.7
     t_after = log.fixations[failed + 2][0]
-    for pid in targets:
-        assert any(t_next < t <= t_after for t in target_credits(log, pid)), pid
+    (t_clean, _), (t_clean_after, _) = clean.fixations[1:3]
+    credited = {pid for pid in targets
+                if any(t_next < t <= t_after for t in target_credits(log, pid))}
+    assert credited == {pid for pid in targets if any(
+        t_clean < t <= t_clean_after for t in target_credits(clean, pid))}
+    assert credited == set(targets) or emulator_dynamics == "motor"
+    assert credited
     assert f["cycles_ended"] == 1 and f["resumed"] == 1
     # Then the tour goes on exactly as it would have.
     order = [tg for _, tg in log.fixations]
