@@ -97,15 +97,23 @@ class DwellWatch:
 
 class Dweller:
     """Dwells waited on ``ticker`` (and ``clock``), in place within ``tolerance`` rad, by the
-    share of ``faults``' policy (``dwell_seen``); extended dwells are counted there."""
+    share of ``faults``' policy (``dwell_seen``); extended dwells are counted there.
+    ``rest_error`` (rad, at most ``tolerance``): how far off its goals the head is known to
+    rest (e.g. from its servos' In-Position window); :attr:`rest_error` is the larger of it
+    and the most a credited dwell on a still pose measured."""
 
-    def __init__(self, ticker: Ticker, clock: Any, faults: FaultMonitor, *, tolerance: float):
+    def __init__(self, ticker: Ticker, clock: Any, faults: FaultMonitor, *, tolerance: float,
+                 rest_error: float = 0.0):
+        if not 0 <= rest_error <= tolerance:
+            raise ValueError(f"rest_error must lie in [0, {tolerance}] rad (the arrive "
+                             f"tolerance: a head resting further off never dwells), got "
+                             f"{rest_error!r}")
         self.ticker = ticker
         self.clock = clock
         self.faults = faults
         self.tolerance = float(tolerance)
         self.watch: DwellWatch | None = None     # the dwell under way
-        self.rest_error = 0.0                    # rad, the most a credited still dwell rested off
+        self.rest_error = float(rest_error)
 
     def note(self, t: float, s: HeadReading | None) -> None:
         """A tick's reading (``None``: lost), for the dwell under way if there is one."""

@@ -6,9 +6,10 @@ recomputes every point's robot-frame position and aim (unreachable points are hi
 the policy and never credited), asks the policy for a decision, credits ``credit_now``
 (the paper's rule 3), moves and checks arrival, dwells, then credits the targets and, if
 the decision asks, the points seen in the fovea. A head that does not arrive, or a dwell
-the readings did not show in place for long enough (:mod:`.dwell`), credits nothing.
-Targets that move are followed every tick while the head moves to them and dwells
-(:mod:`.pursuit`). Crediting keeps the round rule: no point is attended twice before every other point was.
+the readings did not show in place for long enough (:mod:`.dwell`), credits nothing; a
+decision that asks for the fovea test has its targets credited only if seen. Targets that
+move are followed while the head moves to them and dwells (:mod:`.pursuit`). Crediting
+keeps the round rule: no point is attended twice before every other point was.
 
 A reply lost on the line is a missing sample, not a failed cycle; a cycle that a fault
 does end leaves its decision pending, and the next cycle carries it out again without
@@ -61,10 +62,8 @@ class AttentionServer:
     and is given up after ``watchdog_s`` (or ``watchdog_factor`` of its predicted time);
     with no points the head goes to ``rest`` (``"config"``: the head file's) and waits
     ``idle_s``. ``faults`` is the fault policy, ``listeners`` the first hooks; with
-    ``pursuit`` the head follows moving targets (:mod:`.pursuit`). ``rest_error``: how far
-    (rad) the head is known to rest off its goals (e.g. its In-Position window); the
-    policies get the larger of it and the most the dwells measured (``Context``).
-    """
+    ``pursuit`` the head follows moving targets (:mod:`.pursuit`); ``rest_error``: how far
+    (rad) the head is known to rest off its goals (:class:`.dwell.Dweller`)."""
 
     def __init__(self, graph: Any, neck: Head, *, config: Any = None,
                  policy: Policy | str = "paper", clock: Any = None, robot: str = "robot",
@@ -72,15 +71,10 @@ class AttentionServer:
                  settle_velocity: float = 0.05, watchdog_s: float = 0.5,
                  watchdog_factor: float = 0.5, idle_s: float = 0.1, rest: Any = "config",
                  seed: int = 0, listeners: Sequence[ServerListener] = (),
-                 faults: FaultPolicy | None = None, pursuit: bool = True,
-                 rest_error: float = 0.0):
+                 faults: FaultPolicy | None = None, pursuit: bool = True, rest_error: float = 0.0):
         config = config if config is not None else neck.config
         if not (dwell >= 0 and tick > 0 and idle_s > 0):
             raise ValueError("dwell must be >= 0, tick and idle_s > 0")
-        if not 0 <= rest_error <= arrive_tolerance:
-            raise ValueError(f"rest_error must lie in [0, arrive_tolerance "
-                             f"{arrive_tolerance}] rad, got {rest_error!r}")
-        self.rest_error = float(rest_error)
         self.graph = graph
         self.neck = neck
         self.config = config
@@ -111,7 +105,7 @@ class AttentionServer:
                             settle_velocity=settle_velocity, watchdog_s=watchdog_s,
                             watchdog_factor=watchdog_factor)
         self._dweller = Dweller(self._ticker, self.clock, self.faults,
-                                tolerance=arrive_tolerance)
+                                tolerance=arrive_tolerance, rest_error=rest_error)
         self._rider = FaultRider(neck, config, self.clock, self.faults, reader=self._reader,
                                  mover=self._mover, blocker=self._blocker,
                                  ticker=self._ticker, emit=self._emit,
@@ -248,8 +242,7 @@ class AttentionServer:
             return None, None, None
         view, state = built
         ctx = Context(self.head, self.move_time, self.dwell, state.time, self.rng,
-                      pursuit=self._pursuit.enabled,
-                      rest_error=max(self.rest_error, self._dweller.rest_error))
+                      pursuit=self._pursuit.enabled, rest_error=self._dweller.rest_error)
         return self.policy.select(view, state, ctx), view, state
 
     def cycle(self) -> Decision | None:
@@ -337,11 +330,9 @@ class AttentionServer:
         return self._pursuit if self._pursuit.watching else None
 
     def _credit_dwell(self, decision: Decision, mode: str | None, seen: set[str]) -> None:
-        # A decision that asks for the fovea test has its targets credited by it too: a
-        # target planned at the fovea's edge may lie outside it where the head came to rest.
+        # With the fovea test asked for, targets too (an edge one may miss the rest pose).
         if decision.targets:
-            self._credit([pid for pid in decision.targets if mode is None or pid in seen],
-                         "target")
+            self._credit([p for p in decision.targets if mode is None or p in seen], "target")
         if mode is not None:
             # In store order, so that credits are reproducible; once per fixation.
             targets = set(decision.targets)
