@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -309,3 +311,60 @@ def test_point_changes_from_other_threads_wait_for_the_servers_tick():
     finally:
         neck.close()
         unregister_bus(name)
+
+
+class AimAtFirst:
+    """A policy that aims at the first point's centring pose and names every point its
+    target, asking (or not) for the fovea test: the second point is far outside it."""
+
+    name = "aim-at-first"
+
+    def __init__(self, credit_fovea):
+        self.credit_fovea = credit_fovea
+        self.rest_errors = []
+
+    def select(self, view, state, ctx):
+        from attention.policies import Decision
+        self.rest_errors.append(ctx.rest_error)
+        return Decision(float(view.pan[0]), float(view.tilt[0]), targets=tuple(view.ids),
+                        credit_fovea=self.credit_fovea)
+
+    def points_changed(self, added, removed):
+        pass
+
+    def attended(self, ids):
+        pass
+
+    def reset(self):
+        pass
+
+
+@pytest.mark.parametrize("credit_fovea", [False, "dwell"])
+def test_a_fovea_tested_decision_credits_only_the_targets_seen(credit_fovea):
+    sc = scene(objects=[("a", (2.0, 0.3, 0.5)), ("b", (2.0, -1.5, 0.5))])
+    policy = AimAtFirst(credit_fovea)
+    report, log, _, _ = run(sc, policy, 3.0)
+    credited = {pid for _, pid, how in log.attends if how == "target"}
+    # The paper's rule credits a target after the dwell; a decision that asks for the
+    # fovea test gets it for its targets too, and b never was in the fovea.
+    assert credited == ({"object.a.0", "object.b.0"} if not credit_fovea else {"object.a.0"})
+    assert report.per_point_max_s["object.b.0"] == pytest.approx(3.0)
+
+
+def test_the_policy_is_told_the_rest_error_known_and_measured(slack):
+    sc = scene(objects=[("a", (2.0, 0.3, 0.5)), ("b", (2.0, -0.6, 0.2))])
+    policy = AimAtFirst(False)
+    run(sc, policy, 6.0)
+    # Nothing measured before the first dwell; then how far off its goal the head rested:
+    # within a step on ideal, a few steps on motor (its horn stops short), never more
+    # than the arrive tolerance (it would not have dwelt).
+    tick = 2 * math.pi / 4096
+    assert policy.rest_errors[0] == 0.0
+    assert max(policy.rest_errors) <= (tick if slack.rest_ticks == 0 else 0.01)
+    if slack.rest_ticks:
+        assert max(policy.rest_errors) > 2 * tick
+    known = AimAtFirst(False)
+    run(sc, known, 6.0, rest_error=0.004)
+    assert known.rest_errors[0] == 0.004 and min(known.rest_errors) == 0.004
+    with pytest.raises(ValueError):
+        run(sc, AimAtFirst(False), 1.0, rest_error=0.02)
