@@ -233,3 +233,20 @@ def test_moving_person_is_aimed_ahead_or_followed(pursuit):
     s = simulate(sc, "coverage", duration=5.0,
                  reporters=[__import__("attention.trials.bounds").trials.bounds.lower_bound_reporter]).summary()
     assert s["lower_bound_s"] is None
+
+
+def test_a_rest_error_known_up_front_is_planned_for_and_nothing_is_missed(slack):
+    # Told how far off its goals the head rests (its In-Position window, up to the arrive
+    # tolerance), the first plan allows for it: no target is missed at rest, no re-plan,
+    # and every point is seen within a cycle of the tour.
+    from attention.trials.scenario_file import load_scenario
+    sc = load_scenario(bundled_scenarios()["exp2_two_tables"])
+    rest = min(slack.rest_rad, 0.01) or 0.004
+    pol = make_policy("coverage")
+    with Simulation(sc, pol, rest_error=rest) as sim:
+        log = Log(pol)
+        sim.server.listeners.append(log)
+        report = sim.run(30.0)
+    assert pol.missed == 0 and pol.rest_margin == rest
+    assert len({f[4] for f in log.fixations}) == 1
+    assert report.unattended_s["max"] < 1.2 * log.fixations[-1][5].cycle_time_s
