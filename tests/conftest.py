@@ -20,7 +20,7 @@ Both emulator models: every test under ``MOTOR_SUITES`` runs once per model of
 servos it builds (``neck_driver.fake.dynamics.set_default``; ``motor`` carries the
 ``camera`` load, the head these suites stand for), restored after the test. Without
 ``--dynamics`` the modules of ``MOTOR_BY_DEFAULT`` run on both and the rest on ``ideal``:
-the whole suites on motor add minutes (CI runs ``--dynamics ideal,motor``). A test exact by nature (predicted
+the whole suites on motor add minutes (``--dynamics ideal,motor`` runs them). A test exact by nature (predicted
 arrivals to 1e-13, golden packets) or a module that builds no servo says so with
 ``@pytest.mark.ideal_only(reason)``: it runs on ``ideal`` only, and the run's summary
 counts those per reason.
