@@ -1,8 +1,7 @@
 """The head configuration: a TOML file shared by the driver, calibration and attention.
 
-Frozen dataclasses of the file, each field validated on construction (``ConfigError`` with
-the dotted key and the allowed values), loading, atomic saving and the built-in demo head.
-The format (schema 1)::
+Frozen dataclasses of the file, each field validated on construction (``ConfigError``: the
+dotted key and the allowed values), loading, atomic saving, the demo head. Format (schema 1)::
 
     schema = 1
 

@@ -209,10 +209,18 @@ def no_leaked_threads(request):
     ports_before = _open_fake_ports()
     yield
     deadline = time.monotonic() + 2.0
+    collected = False
     while True:
         leaked = [t for t in threading.enumerate() if t not in before and t.is_alive()]
         if not leaked or time.monotonic() > deadline:
             break
+        if not collected and time.monotonic() > deadline - 1.0:
+            # A callback thread (zenoh's pyo3 closures) can end only once the garbage
+            # collector drops the closure it serves (a reference cycle): give it one.
+            import gc
+
+            gc.collect()
+            collected = True
         time.sleep(0.01)
     assert not leaked, f"test leaked threads: {[t.name for t in leaked]}"
     if request.node.get_closest_marker("leaks_allowed"):

@@ -12,12 +12,7 @@ import threading
 import time
 
 import pytest
-from system_rig import (  # on sys.path: conftest.py
-    bus_names,
-    demo_graph,
-    run_with,
-    scene,
-)
+from system_rig import bus_names, demo_graph, run_with, scene  # on sys.path: conftest.py
 
 from attention import AttentionSystem, FaultPolicy
 from attention.clients import ObjectClient
