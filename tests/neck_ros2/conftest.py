@@ -72,6 +72,18 @@ class SideProcess:
             if match(line):
                 return line
 
+    def reply(self, timeout: float = 15.0) -> Any:
+        """The answer to the command sent last (a scripted side replies in order)."""
+        wanted = sum("reply" in m for m in self.seen) + 1
+        count = 0
+
+        def nth(m: dict[str, Any]) -> bool:
+            nonlocal count
+            count += "reply" in m
+            return "reply" in m and count == wanted
+
+        return self.next(nth, timeout)["reply"]
+
     def send(self, **cmd: Any) -> None:
         assert self.proc.stdin is not None
         self.proc.stdin.write(json.dumps(cmd) + "\n")

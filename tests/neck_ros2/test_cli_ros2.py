@@ -83,19 +83,6 @@ def types():
     return ty
 
 
-def _reply(planner, timeout=15.0):
-    """The planner's answer to the command sent last (its replies come in order)."""
-    wanted = sum("reply" in m for m in planner.seen) + 1
-    count = 0
-
-    def nth(m):
-        nonlocal count
-        count += "reply" in m
-        return "reply" in m and count == wanted
-
-    return planner.next(nth, timeout)["reply"]
-
-
 def _reqsync(planner, timeout=30.0):
     """REQSYNC until our node answers (the command may still be starting)."""
     deadline = time.monotonic() + timeout
@@ -105,7 +92,7 @@ def _reqsync(planner, timeout=30.0):
 
 def _ask(planner, **cmd):
     planner.send(**cmd)
-    return _reply(planner)
+    return planner.reply()
 
 
 def test_neck_run_ros2_publishes_the_head_and_follows_a_ros_planner(side, ros_router, types,

@@ -145,19 +145,6 @@ def _planner(side, port):
     return planner
 
 
-def _reply(planner, timeout=15.0):
-    """The planner's answer to the command sent last (its replies come in order)."""
-    wanted = sum("reply" in m for m in planner.seen) + 1
-    count = 0
-
-    def nth(m):
-        nonlocal count
-        count += "reply" in m
-        return "reply" in m and count == wanted
-
-    return planner.next(nth, timeout)["reply"]
-
-
 def test_a_ros_planners_want_see_edges_move_the_head(side, ros_router):
     observer = side("ros_side.py", "observe", ros_router)
     planner = _planner(side, ros_router)
@@ -170,10 +157,10 @@ def test_a_ros_planners_want_see_edges_move_the_head(side, ros_router):
         sub = observer.next(lambda m: m.get("token") == wire.endpoint_token(bridge.endpoint))
         assert wire.parse_token(sub["token"]).qos == wire.QoS(depth=100)
         planner.send(cmd="reqsync")
-        reply = _reply(planner)
+        reply = planner.reply()
         assert reply["synced"] is True
         planner.send(cmd="graph")
-        theirs = _reply(planner)["graph"]
+        theirs = planner.reply()["graph"]
         assert theirs["nodes"] == {"robot": "robot", "left": "object", "right": "object"}
         assert sorted(e[:3] for e in theirs["edges"]) == [["robot", "left", km.TF],
                                                          ["robot", "right", km.TF]]
@@ -210,7 +197,7 @@ def test_bad_input_from_the_ros_side_is_dropped_and_moves_nothing(side, ros_rout
             AttentionSystem(graph, neck, dwell=0.2, rest=None) as system:
         bridge = ros.bridge_graph(graph)
         planner.send(cmd="reqsync")
-        assert _reply(planner)["synced"] is True
+        assert planner.reply()["synced"] is True
         # Both start-ups over (every SYNC answer in): what follows is only the bad input.
         _wait(lambda: not bridge.protocol.requesting, what="our REQSYNCs over")
         time.sleep(0.5)
@@ -231,7 +218,7 @@ def test_bad_input_from_the_ros_side_is_dropped_and_moves_nothing(side, ros_rout
             {"cmd": "big", "n": 20_001, "target": bridge.graph_id},
         ):
             planner.send(**cmd)
-            _reply(planner)
+            planner.reply()
         _wait(lambda: bridge.counts["rejected"] + bridge.counts["dropped"] >= counted + 11,
               what="every bad sample counted")
         assert (bridge.counts["rejected"], bridge.counts["dropped"]) == (5, 6)

@@ -13,27 +13,15 @@ from collections.abc import Callable
 from typing import Any
 
 import pytest
+from system_rig import scene  # on sys.path: tests/attention/conftest.py
 
 from attention.faults import FaultPolicy
 from attention.server import STALLED, ServerListener
-from attention.trials.scenario_file import parse_scenario
 from attention.trials.simulate import Simulation
 from neck_driver.control_table import HW_OVERLOAD
 
 TWO_OBJECTS = (("a", (2.0, 1.0, 1.0)), ("b", (2.0, -1.0, 0.5)))
 TWO_TABLES = (("t1", (1.0, 0.0, 0.0)), ("t2", (2.0, 0.5, 0.0)))
-
-
-def scene(objects=(), tables=(), duration=10.0):
-    nodes = [{"id": "robot", "type": "robot"}]
-    edges = []
-    for kind, items in (("object", objects), ("table", tables)):
-        for name, xyz in items:
-            nodes.append({"id": name, "type": kind})
-            edges.append({"source": "robot", "target": name, "xyz": list(xyz)})
-            edges.append({"source": "robot", "target": name, "content": "want_see"})
-    return parse_scenario({"schema": 1, "duration": duration, "robot": "robot",
-                           "nodes": nodes, "edges": edges})
 
 
 def _lost(packet, ready):
@@ -115,7 +103,7 @@ def target_credits(log, pid):
 
 def test_a_dwell_with_lost_replies_is_credited_on_time(emulator_dynamics):
     # Round robin between a and b: the head arrives at a at 0.508 s and dwells to 1.508 s.
-    sc = scene(objects=TWO_OBJECTS)
+    sc = scene(10.0, tables=(), objects=TWO_OBJECTS)
     clean, _, _, _ = trial(sc, "round-robin", 4.0)
     t_credit = target_credits(clean, "object.a.0")[0]
     ticks = iter(range(10**6))
@@ -137,7 +125,7 @@ def test_a_dwell_with_lost_replies_is_credited_on_time(emulator_dynamics):
 
 
 def test_a_dwell_that_saw_too_little_is_extended_by_the_missing_time_then_credited():
-    sc = scene(objects=TWO_OBJECTS)
+    sc = scene(10.0, tables=(), objects=TWO_OBJECTS)
     clean, _, _, _ = trial(sc, "round-robin", 4.0)
     t_credit = target_credits(clean, "object.a.0")[0]
     ticks = iter(range(10**6))
@@ -157,7 +145,7 @@ def test_a_dwell_that_saw_too_little_is_extended_by_the_missing_time_then_credit
 # -- a lost reply during a move -----------------------------------------------------------
 
 def test_a_lost_reply_mid_move_is_ridden_out_without_re_planning_the_move():
-    sc = scene(objects=TWO_OBJECTS)
+    sc = scene(10.0, tables=(), objects=TWO_OBJECTS)
     clean, clean_goals, _, _ = trial(sc, "round-robin", 1.6)
     log, goals, f, hook = trial(sc, "round-robin", 1.6, lose=lambda t: 0.15 <= t < 0.3)
     assert len(hook.lost) >= 3
@@ -180,7 +168,7 @@ def test_after_a_failed_cycle_the_coverage_tour_goes_on_with_the_fixation_it_was
         emulator_dynamics):
     # The tour's second fixation (t1.3, t1.7) dwells from about 1.67 s to 2.67 s; the pan
     # servo vanishes for 0.7 s at 2.0 s: an outage, which ends the cycle.
-    sc = scene(tables=TWO_TABLES, duration=15.0)
+    sc = scene(15.0, tables=TWO_TABLES)
     clean, _, _, _ = trial(sc, "coverage", 12.0)
     log, _, f, _ = trial(sc, "coverage", 12.0, events=[(2.0, vanish(1, 0.7))])
     failed = [i for i, (t, _) in enumerate(log.fixations) if t < 2.0][-1]
@@ -212,7 +200,7 @@ def test_an_overload_while_the_head_holds_its_goal_blocks_nothing_and_the_fixati
     def overload(sim):
         sim.bus.servo(sim.config.pan.id).trip_alert(HW_OVERLOAD)
 
-    sc = scene(objects=TWO_OBJECTS)
+    sc = scene(10.0, tables=(), objects=TWO_OBJECTS)
     log, _, f, _ = trial(sc, "round-robin", 4.0, events=[(1.0, overload)])
     assert f["recoveries"] == 1 and f["blocked"] == 0 and f["unreachable"] == {}
     assert [i["names"] for _, k, i in log.faults if k == "alert"] == [["overload"]]
@@ -238,7 +226,7 @@ COOL = 25.0
 def test_a_target_the_head_stalls_short_of_twice_is_blocked_and_retried_after_the_cool_down():
     # The cool-down ends about 33 s in; the blocked points rejoin the round then, and
     # come up again within it.
-    sc = scene(tables=HARD_STOP_TABLES, duration=55.0)
+    sc = scene(55.0, tables=HARD_STOP_TABLES)
     log, _, f, _ = trial(sc, "paper", 55.0, servo_options=TILT_STOP,
                          faults=FaultPolicy(blocked_s=COOL))
     assert f["alerts_seen"] == [] and f["recoveries"] == 0       # no overload ever
