@@ -25,40 +25,19 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
-
 from attention.kinematics import HeadModel  # noqa: E402
-from attention.server import ServerListener  # noqa: E402
-from attention.system import AttentionSystem  # noqa: E402
 from attention.trials.scenario_file import load_scenario, scenario_path  # noqa: E402
-from neck_driver.clock import RealClock  # noqa: E402
-from neck_driver.fake import EmulatedServo, FakeBus, register_bus, unregister_bus  # noqa: E402
-from neck_driver.neck import Neck  # noqa: E402
+from tools.loop_rate import compare, emulated_neck, print_table, timed_run  # noqa: E402
 
 MODES = ("bare", "record", "view", "record+view")
-
-
-class Reads(ServerListener):
-    """When each state read reached the listeners (wall clock)."""
-
-    def __init__(self) -> None:
-        self.times: list[float] = []
-
-    def on_sample(self, t: float, state: Any, ids: Any, xyz: Any) -> None:
-        self.times.append(time.perf_counter())
 
 
 def one(scenario: Any, mode: str, duration: float, out_dir: Path, n: int) -> dict[str, Any]:
     from recording.attention_feed import AttentionFeed, SceneWatch, head_geometry
 
     cfg = scenario.head_config()
-    clock = RealClock()
-    servos = [EmulatedServo(j.id, j.model, baud=cfg.bus.baud) for j in (cfg.pan, cfg.tilt)]
-    name = f"bench-recording-{os.getpid()}-{n}"
-    register_bus(name, FakeBus(servos, clock=clock))
     recorder = view = None
-    try:
-        neck = Neck.connect(f"fake://{name}", cfg, clock=clock)
+    with emulated_neck(cfg, f"bench-recording-{os.getpid()}-{n}") as (neck, clock):
         graph = scenario.build_graph()
         sinks: list[Any] = []
         geometry = head_geometry(cfg)
@@ -76,8 +55,7 @@ def one(scenario: Any, mode: str, duration: float, out_dir: Path, n: int) -> dic
             view = LiveView(open_stream("file", path=out_dir / f"{n}-{mode}.rrd"), geometry,
                             stamp_offset_s=offset)
             sinks.append(view.put)
-        reads = Reads()
-        listeners: list[Any] = [reads]
+        listeners: list[Any] = []
         hooks: list[Any] = []
         if sinks:
             def put(record: Any) -> None:
@@ -86,26 +64,14 @@ def one(scenario: Any, mode: str, duration: float, out_dir: Path, n: int) -> dic
 
             listeners.append(AttentionFeed(sinks, HeadModel.from_config(cfg).in_fovea))
             hooks.append(SceneWatch(graph, scenario.robot, put))
-        system = AttentionSystem(graph, neck, cfg, "paper", clock, scenario=scenario,
-                                 listeners=listeners, hooks=hooks, reporters=())
-        wall0 = time.perf_counter()
-        summary = system.run(duration)
-        wall = time.perf_counter() - wall0
-        neck.close()
-    finally:
-        unregister_bus(name)
+        row = timed_run(scenario, graph, neck, clock, duration, listeners, hooks)
     written, dropped = 0, 0
     if recorder is not None:
         stats = recorder.close()
         written += sum(stats.messages.values())
         dropped += stats.dropped_total
     view_dropped = view.close().dropped_total if view is not None else 0
-    gaps = np.diff(reads.times) * 1e3 if len(reads.times) > 1 else np.zeros(1)
-    return {"mode": mode, "wall_s": wall, "reads": len(reads.times),
-            "reads_per_s": len(reads.times) / wall, "cycles_per_s": summary["cycles"] / wall,
-            "read_gap_ms": {"median": float(np.median(gaps)),
-                            "p99": float(np.percentile(gaps, 99)), "max": float(gaps.max())},
-            "messages_written": written, "recorder_dropped": dropped,
+    return {"mode": mode, **row, "messages_written": written, "recorder_dropped": dropped,
             "view_dropped": view_dropped}
 
 
@@ -119,14 +85,14 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         rows = [one(scenario, mode, args.duration, Path(tmp), n)
                 for n, mode in enumerate(MODES)]
-    base = rows[0]["reads_per_s"]
-    for r in rows:
-        r["reads_vs_bare"] = r["reads_per_s"] / base if base else None
-    result = {"scenario": args.scenario, "duration_s": args.duration, "cpus": os.cpu_count(),
-              "load_avg": list(os.getloadavg()), "modes": rows}
+    result = compare(args.scenario, args.duration, rows)
     if args.json:
         print(json.dumps(result))
         return 0
+    print_table(result, f"{'written':>8} {'dropped':>8}",
+                lambda r: f"{r['messages_written']:8d} "
+                          f"{r['recorder_dropped'] + r['view_dropped']:8d}")
+    return 0
     print(f"{args.scenario}, {args.duration:.0f} s real time per mode, load average "
           f"{result['load_avg'][0]:.1f} on {result['cpus']} cores")
     print(f"{'mode':<12} {'reads/s':>8} {'vs bare':>8} {'cycles/s':>9} {'gap p50':>8} "

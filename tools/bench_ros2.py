@@ -84,26 +84,9 @@ def _stop(proc: subprocess.Popen) -> str:
 
 
 def one(scenario: Any, mode: str, duration: float, n: int) -> dict[str, Any]:
-    import numpy as np
-
-    from attention.server import ServerListener
-    from attention.system import AttentionSystem
-    from neck_driver.clock import RealClock
-    from neck_driver.fake import EmulatedServo, FakeBus, register_bus, unregister_bus
-    from neck_driver.neck import Neck
-
-    class Reads(ServerListener):
-        def __init__(self) -> None:
-            self.times: list[float] = []
-
-        def on_sample(self, t: float, state: Any, ids: Any, xyz: Any) -> None:
-            self.times.append(time.perf_counter())
+    from tools.loop_rate import emulated_neck, timed_run
 
     cfg = scenario.head_config()
-    clock = RealClock()
-    servos = [EmulatedServo(j.id, j.model, baud=cfg.bus.baud) for j in (cfg.pan, cfg.tilt)]
-    name = f"bench-ros2-{os.getpid()}-{n}"
-    register_bus(name, FakeBus(servos, clock=clock))
     port = _free_port()
     router = observer = None
     ros: Any = None
@@ -112,42 +95,31 @@ def one(scenario: Any, mode: str, duration: float, n: int) -> dict[str, Any]:
         if mode == "ros2":
             router = _start("router", port)
             observer = _start("observer", port)
-        neck = Neck.connect(f"fake://{name}", cfg, clock=clock)
-        graph = scenario.build_graph()
-        reads = Reads()
-        listeners: list[Any] = [reads]
-        hooks: list[Any] = []
-        if mode != "bare":
-            from neck_cli.ros2_opts import head_on_ros2
-            from neck_ros2.node import Ros2Node
+        with emulated_neck(cfg, f"bench-ros2-{os.getpid()}-{n}") as (neck, clock):
+            graph = scenario.build_graph()
+            listeners: list[Any] = []
+            hooks: list[Any] = []
+            if mode != "bare":
+                from neck_cli.ros2_opts import head_on_ros2
+                from neck_ros2.node import Ros2Node
 
-            ros = Ros2Node("neck", connect=[f"tcp/127.0.0.1:{port}"])
-            if mode == "ros2":
-                ros.session.wait_open(10.0)
-            # As neck run --ros2 wires it.
-            listener, more = head_on_ros2(ros, cfg, graph, scenario.robot,
-                                          time.time() - clock.now())
-            listeners.append(listener)
-            hooks.extend(more)
-        system = AttentionSystem(graph, neck, cfg, "paper", clock, scenario=scenario,
-                                 listeners=listeners, hooks=hooks, reporters=())
-        wall0 = time.perf_counter()
-        summary = system.run(duration)
-        wall = time.perf_counter() - wall0
-        neck.close()
+                ros = Ros2Node("neck", connect=[f"tcp/127.0.0.1:{port}"])
+                if mode == "ros2":
+                    ros.session.wait_open(10.0)
+                # As neck run --ros2 wires it.
+                listener, more = head_on_ros2(ros, cfg, graph, scenario.robot,
+                                              time.time() - clock.now())
+                listeners.append(listener)
+                hooks.extend(more)
+            row = timed_run(scenario, graph, neck, clock, duration, listeners, hooks)
         if ros is not None:
             stats = ros.close()
     finally:
-        unregister_bus(name)
         received = int(_stop(observer)) if observer is not None else 0
         if router is not None:
             _stop(router)
-    gaps = np.diff(reads.times) * 1e3 if len(reads.times) > 1 else np.zeros(1)
     topics = stats.get("topics", {})
-    return {"mode": mode, "wall_s": wall, "reads": len(reads.times),
-            "reads_per_s": len(reads.times) / wall, "cycles_per_s": summary["cycles"] / wall,
-            "read_gap_ms": {"median": float(np.median(gaps)),
-                            "p99": float(np.percentile(gaps, 99)), "max": float(gaps.max())},
+    return {"mode": mode, **row,
             "messages_sent": sum(topics.get("sent", {}).values()),
             "records_dropped": sum(topics.get("dropped", {}).values()),
             "unsent": sum(topics.get("unsent", {}).values()),
@@ -165,17 +137,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     from attention.trials.scenario_file import load_scenario, scenario_path
+    from tools.loop_rate import compare, print_table
 
     scenario = load_scenario(scenario_path(args.scenario))
     rows = [one(scenario, mode, args.duration, n) for n, mode in enumerate(MODES)]
-    base = rows[0]["reads_per_s"]
-    for r in rows:
-        r["reads_vs_bare"] = r["reads_per_s"] / base if base else None
-    result = {"scenario": args.scenario, "duration_s": args.duration, "cpus": os.cpu_count(),
-              "load_avg": list(os.getloadavg()), "modes": rows}
+    result = compare(args.scenario, args.duration, rows)
     if args.json:
         print(json.dumps(result))
         return 0
+    print_table(result, f"{'sent':>7} {'dropped':>8} {'received':>9}",
+                lambda r: f"{r['messages_sent']:7d} {r['records_dropped'] + r['unsent']:8d} "
+                          f"{r['observer_received']:9d}")
+    return 0
     print(f"{args.scenario}, {args.duration:.0f} s real time per mode, load average "
           f"{result['load_avg'][0]:.1f} on {result['cpus']} cores")
     print(f"{'mode':<12} {'reads/s':>8} {'vs bare':>8} {'cycles/s':>9} {'gap p50':>8} "
